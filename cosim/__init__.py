@@ -1,0 +1,1 @@
+"""Co-simulation master: drives the plant FMU with the Python controller."""

@@ -1,0 +1,80 @@
+"""The `spherebot` command line.
+
+Each subcommand imports what it needs inside its handler, so that `spherebot --help`
+and the simulation path do not pay for CasADi or the plotting stack.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import metadata
+
+CHECK_TOLERANCE = 1e-12  # worst relative error accepted by `derive --check`
+
+
+def _version() -> str:
+    try:
+        return metadata.version("spherebot-cosim")
+    except metadata.PackageNotFoundError:  # running from a source tree without install
+        return "unknown"
+
+
+def _cmd_derive(args: argparse.Namespace) -> int:
+    from plant_model import equations
+    from plant_model.printing import to_latex, to_text
+    from plant_model.verification import compare_with_paper
+
+    eom = equations()
+    render = to_latex if args.latex else to_text
+    M, C, G = eom.symbols["M"], eom.symbols["C"], eom.symbols["G"]
+    terms = [("M11", M[0, 0]), ("M12", M[0, 1]), ("M21", M[1, 0]), ("M22", M[1, 1]),
+             ("C11", C[0]), ("C21", C[1]), ("G11", G[0]), ("G21", G[1])]
+    if args.latex:
+        print(r"\begin{align*}")
+        for name, expr in terms:
+            print(f"{name[0]}_{{{name[1:]}}} &= {render(expr)} \\\\")
+        print(r"\end{align*}")
+    else:
+        print("Derived by CasADi from the paper's kinematics (q = (theta, alpha)):")
+        for name, expr in terms:
+            print(f"  {name} = {render(expr)}")
+    if not args.check:
+        return 0
+    result = compare_with_paper(eom, points=args.points, seed=args.seed)
+    ok = result.worst_overall <= CHECK_TOLERANCE
+    detail = ", ".join(f"{k} {v:.3e}" for k, v in result.worst.items())
+    stream = sys.stdout if ok else sys.stderr
+    print(f"check against the paper's printed M, C, G at {result.points} random states and parameter sets: "
+          f"worst relative error {result.worst_overall:.3e} ({detail}); tolerance {CHECK_TOLERANCE:g}: "
+          f"{'OK' if ok else 'MISMATCH'}", file=stream)
+    return 0 if ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="spherebot",
+        description="FMI co-simulation of a spherical rolling robot under adaptive neuro-fuzzy control.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    derive = sub.add_parser("derive", help="print the derived M, C, G; --check compares them with the paper")
+    derive.add_argument("--latex", action="store_true", help="print LaTeX instead of plain text")
+    derive.add_argument("--check", action="store_true",
+                        help="compare with the paper's printed forms; exit 1 on a mismatch")
+    derive.add_argument("--points", type=int, default=1000, help="random points for --check (default 1000)")
+    derive.add_argument("--seed", type=int, default=0, help="random seed for --check (default 0)")
+    derive.set_defaults(handler=_cmd_derive)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return args.handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
