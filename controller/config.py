@@ -1,0 +1,102 @@
+"""Controller configuration: one frozen object builds any of the four controllers."""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field, fields
+
+__all__ = ["CONTROLLER_KINDS", "ControllerConfig", "ControllerConfigError"]
+
+CONTROLLER_KINDS = ("pd", "pd-fnn", "pid", "pid-fnn")
+
+
+class ControllerConfigError(ValueError):
+    """A controller setting is outside its allowed range."""
+
+
+def _setting(default, rule: str, doc: str):
+    return field(default=default, metadata={"rule": rule, "doc": doc})
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the conventional controller and the fuzzy neural network.
+
+    Parameters
+    ----------
+    kind : str
+        One of ``pd``, ``pd-fnn``, ``pid``, ``pid-fnn``.
+    k_p : float
+        Proportional gain [N.m.s/rad] (the error is a velocity error in rad/s). Paper: 1.
+    k_d : float
+        Derivative gain [N.m.s^2/rad]. Paper: 0.05.
+    pi_proportional : float
+        The paper's PI coefficient "alpha" [-] of the PI block in series with the PD law,
+        renamed so that it never collides with the learning rate. Paper: 1.
+    pi_integral : float
+        The paper's PI coefficient "beta" [1/s]. Paper: 2.
+    learning_rate : float
+        The sliding-mode learning rate alpha [N.m/s], the largest rate at which the FNN's
+        output moves (Theorem 1 asks alpha > B_tau_dot). Not in the paper; see the
+        controller package's docs for the choice.
+    delta : float
+        Smoothing of sgn(tau_c) as tau_c/(|tau_c| + delta) [N.m]. Paper: 0.05.
+    n_error_sets, n_error_rate_sets : int
+        Membership functions I on x1 = e and J on x2 = e_dot. Paper: 3 and 3.
+    error_range : float
+        Initial centres of the e memberships spread evenly over [-error_range, error_range] [rad/s].
+    error_rate_range : float
+        Initial centres of the e_dot memberships over [-error_rate_range, error_rate_range] [rad/s^2].
+    derivative_time_constant : float
+        0 for the paper's backward difference at the sampling period; > 0 for a first-order
+        filtered derivative s/(T s + 1) with this T [s], for noisy measurements.
+    sigma_floor : float
+        Smallest width a membership function may shrink to [same unit as its input].
+    """
+
+    kind: str = _setting("pid-fnn", "kind", "controller kind")
+    k_p: float = _setting(1.0, "positive", "proportional gain")
+    k_d: float = _setting(0.05, "non-negative", "derivative gain")
+    pi_proportional: float = _setting(1.0, "positive", "PI block proportional coefficient (paper's alpha)")
+    pi_integral: float = _setting(2.0, "non-negative", "PI block integral coefficient (paper's beta)")
+    learning_rate: float = _setting(1.0, "positive", "sliding-mode learning rate")
+    delta: float = _setting(0.05, "positive", "sgn smoothing")
+    n_error_sets: int = _setting(3, "count", "membership functions on the error")
+    n_error_rate_sets: int = _setting(3, "count", "membership functions on the error rate")
+    error_range: float = _setting(1.0, "positive", "initial spread of the error centres")
+    error_rate_range: float = _setting(2.0, "positive", "initial spread of the error-rate centres")
+    derivative_time_constant: float = _setting(0.0, "non-negative", "derivative filter time constant")
+    sigma_floor: float = _setting(1e-3, "positive", "smallest membership width")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            rule = f.metadata["rule"]
+            if rule == "kind":
+                if value not in CONTROLLER_KINDS:
+                    raise ControllerConfigError(
+                        f"controller setting 'kind': {value!r} is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+                continue
+            if rule == "count":
+                if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 1 <= value <= 50:
+                    raise ControllerConfigError(
+                        f"controller setting {f.name!r}: {value!r} is out of range; allowed: an integer from 1 to 50")
+                object.__setattr__(self, f.name, int(value))
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise ControllerConfigError(
+                    f"controller setting {f.name!r}: {value!r} is not a finite number; allowed: a finite real number")
+            if rule == "positive" and not value > 0:
+                raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: > 0")
+            if rule == "non-negative" and not value >= 0:
+                raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: >= 0")
+            object.__setattr__(self, f.name, float(value))
+
+    @property
+    def uses_fnn(self) -> bool:
+        return self.kind.endswith("-fnn")
+
+    @property
+    def uses_integral(self) -> bool:
+        return self.kind.startswith("pid")

@@ -1,0 +1,148 @@
+"""Zeroth-order TSK fuzzy neural network with sliding-mode online learning.
+
+Section III of Kayacan et al. (2013). Inputs x1 = e and x2 = e_dot; I Gaussian sets
+A_i on x1 and J sets B_j on x2; rule (i, j) fires w_ij = mu_Ai(x1) mu_Bj(x2) and
+proposes f_ij; output tau_n = sum_ij W_ij f_ij with W_ij = w_ij / sum w.
+
+The network is small (3 x 3 by default) and steps 15,000 times a run, so it works on
+plain Python floats: on arrays this size NumPy's per-call overhead dominates.
+
+Numerical safety
+----------------
+* Normalized firing strengths separate: W_ij = (mu_Ai / sum_i mu_Ai)(mu_Bj / sum_j mu_Bj).
+  Each factor is computed with its exponents shifted by their minimum, so the largest
+  membership is exp(0) = 1 and inputs far from every centre never give 0/0.
+* W'W >= 1/(I J) always (the W_ij sum to one), so the f-law's division needs no guard.
+* s's (the squared distance of the input from all centres) is floored at
+  ``sigma_floor**2`` in the width laws, and each width is clamped to
+  [sigma_floor, SIGMA_CEILING] after every update, so widths stay positive and finite.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["SIGMA_CEILING", "FuzzyNeuralNetwork", "normalized_memberships", "smooth_sign"]
+
+SIGMA_CEILING = 1e6  # widths above this make every set cover every plausible input
+
+
+def smooth_sign(tau_c: float, delta: float) -> float:
+    """The paper's chattering-free sgn(tau_c) := tau_c / (|tau_c| + delta)."""
+    return tau_c / (abs(tau_c) + delta)
+
+
+def normalized_memberships(x: float, centres: list[float], widths: list[float]) -> list[float]:
+    """mu_i(x) / sum_k mu_k(x) for Gaussian sets mu_i = exp(-((x - c_i)/sigma_i)^2), computed stably."""
+    exponents = [d * d for d in ((x - c) / s for c, s in zip(centres, widths))]  # d*d gives inf, ** raises
+    lowest = min(exponents)
+    if lowest == math.inf:
+        # So far from every centre that the squares overflow: rank the sets in log space.
+        logs = [math.log(abs(x - c)) - math.log(s) for c, s in zip(centres, widths)]
+        lowest_log = min(logs)
+        exponents = [math.inf if v > lowest_log else 0.0 for v in logs]
+        lowest = 0.0
+    weights = [math.exp(lowest - e) for e in exponents]
+    total = sum(weights)  # >= 1: the nearest set contributes exp(0)
+    return [w / total for w in weights]
+
+
+class FuzzyNeuralNetwork:
+    """The FNN's tunable parameters, its output and its sliding-mode adaptation.
+
+    Parameters
+    ----------
+    centres_a, widths_a : list of float, length I
+        Centres c_Ai and widths sigma_Ai of the sets on x1 = e.
+    centres_b, widths_b : list of float, length J
+        Centres c_Bj and widths sigma_Bj of the sets on x2 = e_dot.
+    learning_rate : float
+        alpha [N.m/s].
+    delta : float
+        sgn smoothing [N.m].
+    sigma_floor : float
+        Smallest width after an update.
+    """
+
+    def __init__(self, centres_a, widths_a, centres_b, widths_b, learning_rate, delta, sigma_floor):
+        self.n_a, self.n_b = len(centres_a), len(centres_b)
+        self._initial = ([float(v) for v in centres_a], [float(v) for v in widths_a],
+                         [float(v) for v in centres_b], [float(v) for v in widths_b])
+        self.learning_rate = float(learning_rate)
+        self.delta = float(delta)
+        self.sigma_floor = float(sigma_floor)
+        self.reset()
+
+    @classmethod
+    def from_config(cls, config) -> "FuzzyNeuralNetwork":
+        """Initial parameters of a `ControllerConfig`.
+
+        Centres spread evenly over [-range, range] of each input, so that the sets tile the
+        inputs' expected span (a reference step of 1 rad/s gives |e| <= 1, and e_dot of a
+        few rad/s^2 while the plant responds); each width equals the spacing of the centres,
+        so neighbouring sets cross at mu = exp(-1) and every input in the span fires some
+        rule strongly. f = 0: the network starts silent and the conventional controller
+        alone acts until learning has moved f.
+        """
+        def spread(n, half_range):
+            if n == 1:
+                return [0.0], [half_range]
+            step = 2 * half_range / (n - 1)
+            return [-half_range + k * step for k in range(n)], [step] * n
+
+        ca, sa = spread(config.n_error_sets, config.error_range)
+        cb, sb = spread(config.n_error_rate_sets, config.error_rate_range)
+        return cls(ca, sa, cb, sb, config.learning_rate, config.delta, config.sigma_floor)
+
+    def reset(self) -> None:
+        """Back to the initial parameters, with f = 0."""
+        ca, sa, cb, sb = self._initial
+        self.centres_a, self.widths_a = list(ca), list(sa)
+        self.centres_b, self.widths_b = list(cb), list(sb)
+        self.consequents = [0.0] * (self.n_a * self.n_b)  # f_ij at index i * J + j
+        self._bar_a = [1.0 / self.n_a] * self.n_a
+        self._bar_b = [1.0 / self.n_b] * self.n_b
+
+    def output(self, x1: float, x2: float) -> float:
+        """tau_n = sum_ij W_ij f_ij; remembers the normalized memberships for `adapt`."""
+        bar_a = self._bar_a = normalized_memberships(x1, self.centres_a, self.widths_a)
+        bar_b = self._bar_b = normalized_memberships(x2, self.centres_b, self.widths_b)
+        f, n_b = self.consequents, self.n_b
+        return sum(a * sum(b * f[i * n_b + j] for j, b in enumerate(bar_b)) for i, a in enumerate(bar_a))
+
+    def firing_strengths(self) -> list[float]:
+        """Normalized W_ij (index i * J + j) of the last `output` call."""
+        return [a * b for a in self._bar_a for b in self._bar_b]
+
+    def adapt(self, x1: float, x2: float, x1_dot: float, x2_dot: float, tau_c: float, dt: float) -> None:
+        """One explicit-Euler step of Theorem 1's laws over dt, with the learning error tau_c.
+
+        c_Ai' = x1' + s_Ai alpha sgn(tau_c)               s_Ai = x1 - c_Ai
+        sigma_Ai' = -(sigma_Ai + sigma_Ai^3 / s_A's_A) alpha sgn(tau_c)
+        (the same for B with x2), and f_ij' = -W_ij / (W'W) alpha sgn(tau_c), with the
+        W of the last `output` call.
+        """
+        gain = self.learning_rate * smooth_sign(tau_c, self.delta)
+        bar_a, bar_b = self._bar_a, self._bar_b
+        sum_sq = sum(a * a for a in bar_a) * sum(b * b for b in bar_b)  # W'W >= 1/(I J)
+        step_f = dt * gain / sum_sq
+        f, n_b = self.consequents, self.n_b
+        for i, a in enumerate(bar_a):
+            for j, b in enumerate(bar_b):
+                f[i * n_b + j] -= step_f * a * b
+        self._adapt_sets(self.centres_a, self.widths_a, x1, x1_dot, gain, dt)
+        self._adapt_sets(self.centres_b, self.widths_b, x2, x2_dot, gain, dt)
+
+    def _adapt_sets(self, centres, widths, x, x_dot, gain, dt):
+        s = [x - c for c in centres]
+        s_sq = max(sum(v * v for v in s), self.sigma_floor**2)
+        floor = self.sigma_floor
+        for k, (s_k, sigma) in enumerate(zip(s, widths)):
+            centres[k] += dt * (x_dot + s_k * gain)
+            sigma_new = sigma - dt * (sigma + sigma**3 / s_sq) * gain
+            widths[k] = min(max(sigma_new, floor), SIGMA_CEILING)
+
+    def parameters(self) -> dict[str, list[float]]:
+        """Copies of all tunable parameters, for logging."""
+        return {"c_a": list(self.centres_a), "sigma_a": list(self.widths_a),
+                "c_b": list(self.centres_b), "sigma_b": list(self.widths_b), "f": list(self.consequents)}

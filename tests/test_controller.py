@@ -1,0 +1,259 @@
+"""The paper's controller: FNN, adaptation laws, Theorem 1, PD/PID laws."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controller import ControllerConfig, ControllerConfigError, FuzzyNeuralNetwork, make_controller
+from controller.conventional import Derivative, PIDLaw
+from controller.fnn import normalized_memberships, smooth_sign
+
+
+def make_fnn(ca=(-1.0, 0.0, 1.0), sa=(1.0, 1.0, 1.0), cb=(-2.0, 0.0, 2.0), sb=(2.0, 2.0, 2.0), alpha=1.0, delta=0.05):
+    return FuzzyNeuralNetwork(list(ca), list(sa), list(cb), list(sb), alpha, delta, sigma_floor=1e-3)
+
+
+def test_memberships_firing_strengths_and_output_by_hand():
+    fnn = make_fnn(ca=(-1.0, 0.0, 1.0), sa=(1.0, 0.5, 1.0), cb=(-2.0, 0.0, 2.0), sb=(2.0, 1.0, 2.0))
+    fnn.consequents = [float(k) for k in range(9)]
+    x1, x2 = 0.3, -0.7
+    mu_a = [math.exp(-((0.3 + 1) / 1) ** 2), math.exp(-((0.3 - 0) / 0.5) ** 2), math.exp(-((0.3 - 1) / 1) ** 2)]
+    mu_b = [math.exp(-((-0.7 + 2) / 2) ** 2), math.exp(-((-0.7 - 0) / 1) ** 2), math.exp(-((-0.7 - 2) / 2) ** 2)]
+    w = [a * b for a in mu_a for b in mu_b]
+    w_bar = [v / sum(w) for v in w]
+    tau_n = fnn.output(x1, x2)
+    np.testing.assert_allclose(fnn.firing_strengths(), w_bar, rtol=1e-14)
+    assert tau_n == pytest.approx(sum(wb * k for k, wb in enumerate(w_bar)), rel=1e-14)
+
+
+@pytest.mark.parametrize("x1, x2", [(1e6, 1e6), (-1e6, -1e6), (1e6, -1e6), (1e300, -1e300), (1000.0, 1e5)])
+def test_normalized_firing_strengths_stay_finite_far_from_every_centre(x1, x2):
+    fnn = make_fnn()
+    fnn.consequents = [1.0] * 9
+    tau_n = fnn.output(x1, x2)
+    w_bar = fnn.firing_strengths()
+    assert all(math.isfinite(v) for v in w_bar) and math.isfinite(tau_n)
+    assert sum(w_bar) == pytest.approx(1.0, abs=1e-12)
+    # The nearest set wins: for x1 = +big, the rightmost set of A.
+    nearest_a = np.argmin([abs(x1 - c) for c in fnn.centres_a])
+    assert max(normalized_memberships(x1, fnn.centres_a, fnn.widths_a)) == pytest.approx(
+        normalized_memberships(x1, fnn.centres_a, fnn.widths_a)[nearest_a])
+
+
+def reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, delta, dt):
+    """Theorem 1's laws, vectorized with NumPy, independent of the controller's loops."""
+    c_a, s_a, c_b, s_b, f = map(np.asarray, (c_a, s_a, c_b, s_b, f))
+    sgn = tau_c / (abs(tau_c) + delta)
+    mu_a = np.exp(-(((x1 - c_a) / s_a) ** 2))
+    mu_b = np.exp(-(((x2 - c_b) / s_b) ** 2))
+    w = np.outer(mu_a, mu_b).ravel()
+    w_bar = w / w.sum()
+    sA, sB = x1 - c_a, x2 - c_b
+    return (c_a + dt * (x1d + sA * alpha * sgn),
+            s_a + dt * (-(s_a + s_a**3 / (sA @ sA)) * alpha * sgn),
+            c_b + dt * (x2d + sB * alpha * sgn),
+            s_b + dt * (-(s_b + s_b**3 / (sB @ sB)) * alpha * sgn),
+            f + dt * (-(w_bar / (w_bar @ w_bar)) * alpha * sgn))
+
+
+reals = st.floats(-3, 3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(c_a=st.lists(reals, min_size=3, max_size=3), c_b=st.lists(reals, min_size=3, max_size=3),
+       s_a=st.lists(st.floats(0.2, 3), min_size=3, max_size=3), s_b=st.lists(st.floats(0.2, 3), min_size=3, max_size=3),
+       f=st.lists(reals, min_size=9, max_size=9), x1=reals, x2=reals, x1d=reals, x2d=reals,
+       tau_c=st.floats(-5, 5), alpha=st.floats(0.1, 10))
+def test_each_adaptation_law_equals_its_equation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha):
+    dt = 1e-3
+    fnn = make_fnn(c_a, s_a, c_b, s_b, alpha=alpha)
+    fnn.consequents = list(f)
+    s_sq_a = sum((x1 - c) ** 2 for c in c_a)
+    s_sq_b = sum((x2 - c) ** 2 for c in c_b)
+    if min(s_sq_a, s_sq_b) < 1e-6:
+        return  # the guarded regime, tested separately
+    fnn.output(x1, x2)
+    fnn.adapt(x1, x2, x1d, x2d, tau_c, dt)
+    exp = reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, 0.05, dt)
+    exp_sa = np.clip(exp[1], 1e-3, None)
+    exp_sb = np.clip(exp[3], 1e-3, None)
+    np.testing.assert_allclose(fnn.centres_a, exp[0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(fnn.widths_a, exp_sa, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(fnn.centres_b, exp[2], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(fnn.widths_b, exp_sb, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(fnn.consequents, exp[4], rtol=1e-12, atol=1e-14)
+
+
+def test_guards_keep_parameters_positive_and_finite():
+    fnn = make_fnn()
+    for k in range(20000):
+        x1 = 0.0 if k % 2 else 1e6  # exactly on a centre, then far away
+        fnn.output(x1, 1e3 * (-1) ** k)
+        fnn.adapt(x1, 0.0, 1e6, -1e6, tau_c=(-1) ** (k // 7) * 50.0, dt=1e-3)
+    params = fnn.parameters()
+    for values in params.values():
+        assert all(math.isfinite(v) for v in values)
+    assert min(params["sigma_a"] + params["sigma_b"]) >= 1e-3
+
+
+def test_smooth_sign():
+    assert smooth_sign(0.0, 0.05) == 0.0
+    assert smooth_sign(0.05, 0.05) == pytest.approx(0.5)
+    assert smooth_sign(-1e9, 0.05) == pytest.approx(-1.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(alpha=st.floats(0.5, 5.0), b_fraction=st.floats(0.0, 0.8), tau_mean=st.floats(-3, 3),
+       tau_amp=st.floats(0.05, 2.0), input_amp=st.floats(0.0, 1.0), input_freq=st.floats(0.1, 3.0),
+       seed=st.integers(0, 2**31))
+def test_theorem1_learning_error_reaches_the_sliding_band_in_finite_time(
+        alpha, b_fraction, tau_mean, tau_amp, input_amp, input_freq, seed):
+    """Theorem 1: with |tau_dot| <= B < alpha, tau_c = tau_n + tau reaches a small band in bounded time.
+
+    The proof gives tau_n' = sum f' W = -alpha sgn(tau_c) (the membership laws making
+    sum f W' vanish), so V = tau_c^2/2 has V' = tau_c(-alpha sgn(tau_c) + tau_dot). With the
+    paper's smoothed sgn(tau_c) = tau_c/(|tau_c| + delta),
+        d|tau_c|/dt <= -alpha |tau_c|/(|tau_c| + delta) + B.
+    Pick eta = delta (alpha + B)/(alpha - B): wherever |tau_c| >= eta the right side is at
+    most -(alpha - B)/2, so |tau_c| falls below eta no later than
+        t_h = 2 (|tau_c(0)| - eta)/(alpha - B),
+    and would then stay below it (see the next test for what the discrete laws do). (With the exact sgn, eta -> 0: sliding on tau_c = 0.) The test
+    allows 10 % and one sampling period on t_h for the Euler discretization at 1 ms.
+    """
+    rng = np.random.default_rng(seed)
+    dt, delta = 1e-3, 0.05
+    B = b_fraction * alpha
+    freq = B / tau_amp  # tau = mean + amp sin(freq t) has |tau_dot| <= B
+    fnn = FuzzyNeuralNetwork(sorted(rng.uniform(-1, 1, 3)), rng.uniform(0.3, 2, 3), sorted(rng.uniform(-2, 2, 3)),
+                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3)
+    fnn.consequents = list(rng.uniform(-1, 1, 9))
+    eta = delta * (alpha + B) / (alpha - B)
+    tau_c0 = None
+    history = []
+    for k in range(int(12.0 / dt)):
+        t = k * dt
+        x1 = input_amp * math.sin(input_freq * t)
+        x1d = input_amp * input_freq * math.cos(input_freq * t)
+        x2d = -input_amp * input_freq**2 * math.sin(input_freq * t)
+        tau = tau_mean + tau_amp * math.sin(freq * t)
+        tau_c = fnn.output(x1, x1d) + tau
+        tau_c0 = tau_c if tau_c0 is None else tau_c0
+        fnn.adapt(x1, x1d, x1d, x2d, tau_c, dt)
+        history.append(abs(tau_c))
+    history = np.array(history)
+    t_h = max(0.0, 2 * (abs(tau_c0) - eta) / (alpha - B))
+    assert 1.1 * t_h + dt < 12.0 - 1.0
+    reached = int(np.argmax(history < eta))
+    assert history[reached] < eta, f"|tau_c| never fell below eta = {eta:.4g}"
+    assert reached * dt <= 1.1 * t_h + dt, f"reached eta at {reached * dt:.3f} s, bound {t_h:.3f} s"
+
+
+def test_pid_response_to_an_error_ramp_equals_its_closed_form():
+    """e = r t: e_dot = r after the first sample, u_k = k_p r k h + k_d r, I_k = sum_{m<=k} u_m h.
+
+    tau_c,k = a u_k + b (k_p r h^2 k (k + 1)/2 + k_d r h k)  (sample 0 has e_dot = 0, so u_0 = 0),
+    which tends to the continuous a (k_p r t + k_d r) + b (k_p r t^2/2 + k_d r t) as h -> 0.
+    """
+    k_p, k_d, a, b, r, h = 1.0, 0.05, 1.0, 2.0, 0.7, 1e-3
+    ctrl = make_controller(kind="pid", k_p=k_p, k_d=k_d, pi_proportional=a, pi_integral=b)
+    for k in range(3001):
+        result = ctrl.step(r * k * h, 0.0, h)  # reference ramp, measurement 0: e = r t
+        u = k_p * r * k * h + (k_d * r if k else 0.0)
+        discrete = a * u + b * (k_p * r * h**2 * k * (k + 1) / 2 + k_d * r * h * k)
+        assert result.tau_c == pytest.approx(discrete, rel=1e-9, abs=1e-12)
+        assert result.tau == result.tau_c and result.tau_n == 0.0
+    t = 3000 * h
+    continuous = a * (k_p * r * t + k_d * r) + b * (k_p * r * t**2 / 2 + k_d * r * t)
+    assert result.tau_c == pytest.approx(continuous, rel=1e-3)
+
+
+def test_pd_law():
+    ctrl = make_controller(kind="pd", k_p=1.0, k_d=0.05)
+    ctrl.step(1.0, 0.0, 1e-3)
+    result = ctrl.step(1.0, 0.2, 1e-3)
+    assert result.error == pytest.approx(0.8)
+    assert result.error_rate == pytest.approx(-0.2 / 1e-3)
+    assert result.tau_c == pytest.approx(0.8 + 0.05 * -200.0)
+
+
+def test_filtered_derivative_is_first_order_lag_of_the_difference():
+    d = Derivative(time_constant=0.01)
+    d.update(0.0, 1e-3)
+    values = [d.update(1e-3 * k, 1e-3) for k in range(1, 200)]  # ramp of slope 1
+    assert values[0] == pytest.approx(1e-3 / (0.01 + 1e-3))
+    assert values[-1] == pytest.approx(1.0, rel=1e-6)
+    assert Derivative(0.0).update(5.0, 1e-3) == 0.0
+
+
+@pytest.mark.parametrize("n_a, n_b", [(1, 1), (2, 5), (5, 2), (7, 7)])
+def test_other_membership_counts_work(n_a, n_b):
+    ctrl = make_controller(kind="pd-fnn", n_error_sets=n_a, n_error_rate_sets=n_b)
+    assert len(ctrl.fnn.centres_a) == n_a and len(ctrl.fnn.centres_b) == n_b
+    assert len(ctrl.fnn.consequents) == n_a * n_b
+    omega = 0.0
+    for _ in range(3000):  # a crude first-order plant: the FNN must learn and stay finite
+        result = ctrl.step(1.0, omega, 1e-3)
+        omega += 1e-3 * (result.tau - 0.2 * omega) / 0.3
+    assert math.isfinite(result.tau) and sum(ctrl.fnn.firing_strengths()) == pytest.approx(1.0)
+    assert result.tau_n != 0.0
+
+
+def test_derivative_kick_of_a_reference_step_stays_finite():
+    ctrl = make_controller(kind="pid-fnn")
+    ctrl.step(0.0, 0.0, 1e-3)
+    result = ctrl.step(1.0, 0.0, 1e-3)  # e_dot = 1000
+    assert result.error_rate == pytest.approx(1000.0)
+    for _ in range(100):
+        result = ctrl.step(1.0, 0.0, 1e-3)
+        assert all(math.isfinite(v) for v in result)
+    assert ctrl.theorem1_condition_held is False and ctrl.max_abs_tau_rate > 1e4
+
+
+def test_reset_restores_the_initial_state():
+    ctrl = make_controller(kind="pid-fnn")
+    first = [ctrl.step(1.0, 0.1 * k, 1e-3) for k in range(50)]
+    ctrl.reset()
+    assert [ctrl.step(1.0, 0.1 * k, 1e-3) for k in range(50)] == first
+
+
+@pytest.mark.parametrize("settings_, message", [
+    ({"kind": "pi"}, "'kind': 'pi' is unknown; allowed: pd, pd-fnn, pid, pid-fnn"),
+    ({"learning_rate": 0.0}, "'learning_rate': 0.0 is out of range; allowed: > 0"),
+    ({"k_d": -1.0}, "'k_d': -1.0 is out of range; allowed: >= 0"),
+    ({"delta": math.nan}, "'delta': nan is not a finite number"),
+    ({"n_error_sets": 0}, "'n_error_sets': 0 is out of range; allowed: an integer from 1 to 50"),
+    ({"n_error_sets": 2.5}, "'n_error_sets': 2.5 is out of range"),
+])
+def test_config_validation(settings_, message):
+    with pytest.raises(ControllerConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        ControllerConfig(**settings_)
+
+
+def test_pid_law_without_integral_is_pd():
+    law = PIDLaw(2.0, 0.1, 1.0, 5.0, integral=False)
+    assert law.update(0.5, 3.0, 1e-3) == pytest.approx(2.0 * 0.5 + 0.1 * 3.0)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "finding: the discrete laws leave the sliding band. The proof needs N_Ai N_Ai' = alpha sgn(tau_c) "
+    "for every set, so that W' = 0; with s_A's_A summed over the sets, as printed, the laws give "
+    "N_Ai N_Ai' = alpha sgn(tau_c) s_Ai^2 / s_A's_A, the widths drift to the floor and W' kicks tau_c out"))
+def test_theorem1_sliding_is_maintained_after_reaching():
+    rng = np.random.default_rng(0)
+    alpha, B, dt, delta = 1.0, 0.5, 1e-3, 0.05
+    fnn = FuzzyNeuralNetwork(sorted(rng.uniform(-1, 1, 3)), rng.uniform(0.3, 2, 3), sorted(rng.uniform(-2, 2, 3)),
+                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3)
+    fnn.consequents = list(rng.uniform(-1, 1, 9))
+    eta = delta * (alpha + B) / (alpha - B)
+    history = []
+    for k in range(12000):
+        tau = math.sin(B * k * dt)  # |tau_dot| <= B
+        tau_c = fnn.output(0.0, 0.0) + tau
+        fnn.adapt(0.0, 0.0, 0.0, 0.0, tau_c, dt)
+        history.append(abs(tau_c))
+    history = np.array(history)
+    reached = int(np.argmax(history < eta))
+    assert history[reached:].max() < 1.05 * eta
