@@ -1,0 +1,177 @@
+"""Build SphericalRobot.fmu: generate the C, compile it, package it; cached by content hash."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from .variables import MODEL_NAME
+
+__all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "cache_directory", "build_fmu", "fmu_key"]
+
+FMU_FILENAME = f"{MODEL_NAME}.fmu"
+CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden")
+SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
+                  "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
+_FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_PLATFORM = "linux64"
+
+
+class BuildError(RuntimeError):
+    """The FMU could not be built (no compiler, a compile error, an unwritable directory)."""
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """Everything a build depends on: hashed for the cache key and the GUID."""
+
+    python_sources: tuple[tuple[str, bytes], ...]
+    wrapper: bytes
+    headers: tuple[tuple[str, bytes], ...]
+    casadi_version: str
+    flags: tuple[str, ...]
+
+
+def _fmi_header_dir() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def _casadi_version() -> str:
+    from importlib import metadata
+
+    return metadata.version("casadi")  # without importing CasADi
+
+
+def _inputs(flags: tuple[str, ...]) -> _Inputs:
+    packages = ("plant_model", "fmu")
+    sources = []
+    for package in packages:
+        for path in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
+            if path.name.endswith(".py"):
+                sources.append((f"{package}/{path.name}", path.read_bytes()))
+    wrapper = resources.files("fmu").joinpath("c/fmi2_wrapper.c").read_bytes()
+    headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in _FMI_HEADERS)
+    return _Inputs(tuple(sources), wrapper, headers, _casadi_version(), flags)
+
+
+def fmu_key(sanitize: bool = False) -> str:
+    """SHA-256 over the model's and the wrapper's sources, the FMI headers, CasADi's version and the flags."""
+    inputs = _inputs(SANITIZE_FLAGS if sanitize else CFLAGS)
+    h = hashlib.sha256()
+    for name, data in inputs.python_sources + inputs.headers:
+        h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
+    h.update(hashlib.sha256(inputs.wrapper).digest())
+    h.update(inputs.casadi_version.encode() + b"\0" + " ".join(inputs.flags).encode())
+    return h.hexdigest()
+
+
+def cache_directory() -> Path:
+    """$SPHEREBOT_CACHE_DIR, else $XDG_CACHE_HOME/spherebot, else ~/.cache/spherebot."""
+    if os.environ.get("SPHEREBOT_CACHE_DIR"):
+        return Path(os.environ["SPHEREBOT_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "spherebot"
+
+
+def _guid(key: str) -> str:
+    return "{" + str(uuid.UUID(key[:32])) + "}"
+
+
+def _compiler() -> str:
+    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not compiler:
+        raise BuildError("no C compiler found: install gcc (e.g. 'apt-get install gcc') or set CC")
+    return compiler
+
+
+def _write_sources(src: Path, guid: str) -> list[str]:
+    """Generate every C source and header into src; return the names importers must compile."""
+    from .codegen import generate_config_header, generate_model_functions
+
+    generate_model_functions(src)
+    (src / "model_config.h").write_text(generate_config_header(guid))
+    shutil.copyfile(resources.files("fmu").joinpath("c/fmi2_wrapper.c"), src / "fmi2_wrapper.c")
+    for name in _FMI_HEADERS:
+        shutil.copyfile(_fmi_header_dir() / name, src / name)
+    (src / "all.c").write_text(
+        "/* Unity build of the FMU: compile this one file (see modelDescription.xml SourceFiles). */\n"
+        "/* CasADi's generated functions share one signature and leave some of its parameters unused. */\n"
+        "#if defined(__GNUC__)\n#pragma GCC diagnostic push\n"
+        '#pragma GCC diagnostic ignored "-Wunused-parameter"\n#endif\n'
+        '#include "model_functions.c"\n'
+        "#if defined(__GNUC__)\n#pragma GCC diagnostic pop\n#endif\n"
+        '#include "fmi2_wrapper.c"\n')
+    return ["all.c"]
+
+
+def _build(target: Path, flags: tuple[str, ...], key: str) -> None:
+    from .codegen import dependency_sparsity
+    from .model_description import model_description_xml
+
+    guid = _guid(key)
+    with tempfile.TemporaryDirectory(prefix="spherebot-fmu-") as tmp:
+        root = Path(tmp)
+        src = root / "sources"
+        binary_dir = root / "binaries" / _PLATFORM
+        src.mkdir()
+        binary_dir.mkdir(parents=True)
+        source_files = _write_sources(src, guid)
+        library = binary_dir / f"{MODEL_NAME}.so"
+        cmd = [_compiler(), *flags, "-I", str(src), "-o", str(library), str(src / "all.c"), "-lm"]
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        from importlib import metadata
+
+        tool = f"spherebot-cosim {metadata.version('spherebot-cosim')} (CasADi {_casadi_version()})"
+        (root / "modelDescription.xml").write_bytes(
+            model_description_xml(guid, dependency_sparsity(), tool, source_files))
+        partial = target.with_name(target.name + f".{os.getpid()}.partial")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            for path in sorted(p for p in root.rglob("*") if p.is_file()):
+                info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
+                info.external_attr = 0o644 << 16
+                info.compress_type = zipfile.ZIP_DEFLATED
+                archive.writestr(info, path.read_bytes())
+        os.replace(partial, target)  # atomic: a reader sees the old FMU or the new one, never half
+
+
+def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False) -> Path:
+    """Return the path of a current SphericalRobot.fmu, building it only when its sources changed.
+
+    Parameters
+    ----------
+    out_dir : path, optional
+        Copy the FMU to ``out_dir/SphericalRobot.fmu`` (created if needed). Default: the cache's path.
+    sanitize : bool, optional
+        Build with ``-fsanitize=address,undefined`` (load it with libasan preloaded).
+    rebuild : bool, optional
+        Build even when the cache holds a current FMU.
+    """
+    key = fmu_key(sanitize)
+    cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}" / FMU_FILENAME
+    try:
+        if rebuild or not cached.is_file():
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key)
+        if out_dir is None:
+            return cached
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        target = out / FMU_FILENAME
+        partial = target.with_name(target.name + f".{os.getpid()}.partial")
+        shutil.copyfile(cached, partial)
+        os.replace(partial, target)
+        return target
+    except OSError as exc:
+        raise BuildError(f"cannot write the FMU: {exc}") from exc

@@ -1,0 +1,103 @@
+"""modelDescription.xml (FMI 2.0), written from the variable table."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+from .variables import DERIVATIVES, MODEL_NAME, OUTPUTS, VARIABLES
+
+__all__ = ["UNIT_DEFINITIONS", "model_description_xml"]
+
+# Unit name -> SI base-unit exponents, for <UnitDefinitions>.
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "s": {"s": 1},
+    "J": {"kg": 1, "m": 2, "s": -2},
+}
+
+
+def _real_attributes(v) -> dict[str, str]:
+    attrs = {"unit": v.unit}
+    if v.derivative_of is not None:
+        attrs["derivative"] = str(_index(v.derivative_of))
+    if v.start is not None:
+        attrs["start"] = repr(float(v.start))
+    if v.minimum == "non-negative":
+        attrs["min"] = "0"
+    return attrs
+
+
+def _index(name: str) -> int:
+    """1-based position of a variable in ModelVariables, as ModelStructure refers to it."""
+    return next(i for i, v in enumerate(VARIABLES, start=1) if v.name == name)
+
+
+def model_description_xml(guid: str, dependencies: dict, generation_tool: str, source_files: list[str]) -> bytes:
+    """The complete modelDescription.xml for both Model Exchange and Co-Simulation."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": MODEL_NAME,
+        "guid": guid,
+        "description": "Spherical rolling robot with a pendulum drive, rolling about one axis (Kayacan et al. 2013); "
+                       "equations of motion derived by CasADi",
+        "generationTool": generation_tool,
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0",
+    })
+    common = {"modelIdentifier": MODEL_NAME, "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+              "providesDirectionalDerivative": "true", "canNotUseMemoryManagementFunctions": "false"}
+    interfaces = [
+        ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true"}),
+        ET.SubElement(root, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true",
+                                             "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0"}),
+    ]
+    for interface in interfaces:  # a source FMU: importers compile these files from sources/
+        files = ET.SubElement(interface, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", {"name": name})
+
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in sorted({v.unit for v in VARIABLES}):
+        unit = ET.SubElement(units, "Unit", {"name": name})
+        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNIT_DEFINITIONS[name].items()})
+
+    categories = ET.SubElement(root, "LogCategories")
+    for name, description in (("logCalls", "every FMI function call"),
+                              ("logStatusError", "calls that return fmi2Error"),
+                              ("logStatusDiscard", "calls that return fmi2Discard")):
+        ET.SubElement(categories, "Category", {"name": name, "description": description})
+
+    ET.SubElement(root, "DefaultExperiment", {"startTime": "0", "stopTime": "15", "stepSize": "0.001"})
+
+    variables = ET.SubElement(root, "ModelVariables")
+    for v in VARIABLES:
+        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial is not None:
+            attrs["initial"] = v.initial
+        sv = ET.SubElement(variables, "ScalarVariable", attrs)
+        ET.SubElement(sv, "Real", _real_attributes(v))
+
+    structure = ET.SubElement(root, "ModelStructure")
+
+    def unknowns(parent_tag, group, key):
+        parent = ET.SubElement(structure, parent_tag)
+        for v in group:
+            deps = dependencies[v.name][key]
+            ET.SubElement(parent, "Unknown", {"index": str(_index(v.name)),
+                                              "dependencies": " ".join(str(_index(d)) for d in deps)})
+
+    unknowns("Outputs", OUTPUTS, "dynamic")
+    unknowns("Derivatives", DERIVATIVES, "dynamic")
+    unknowns("InitialUnknowns", sorted(OUTPUTS + DERIVATIVES, key=lambda v: v.vr), "initial")
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"

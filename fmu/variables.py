@@ -1,0 +1,103 @@
+"""The one table of FMU variables.
+
+Every variable of `SphericalRobot.fmu` is listed here once. The C tables
+(`model_config.h`) and `modelDescription.xml` are both generated from it, and the
+co-simulation master resolves value references from it by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from plant_model import PARAMETER_NAMES, RobotParameters
+from plant_model.derivation import STATE_NAMES
+
+__all__ = ["Variable", "VARIABLES", "BY_NAME", "STATES", "DERIVATIVES", "INPUTS", "PARAMETERS", "OUTPUTS",
+           "OUTPUT_NAMES", "MODEL_NAME", "DEFAULT_SOLVER_STEP"]
+
+MODEL_NAME = "SphericalRobot"
+DEFAULT_SOLVER_STEP = 1e-3  # Co-Simulation's internal RK4 step [s]: the paper's sampling period
+
+# kind: the C storage a variable lives in (state x, derivative dx, input u, parameter p, output y).
+KINDS = ("state", "derivative", "input", "parameter", "output")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI 2.0 ScalarVariable (all of this model's variables are Real)."""
+
+    name: str
+    vr: int
+    kind: str  # one of KINDS
+    index: int  # position within its kind's C array
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | None
+    unit: str
+    description: str
+    derivative_of: str | None = None
+    minimum: str | None = None  # "positive" or "non-negative", checked by the C wrapper on set
+
+
+_STATE_INFO = {
+    "theta": ("rad", "rolling angle of the sphere about the x axis"),
+    "alpha": ("rad", "angle of the pendulum about the x axis"),
+    "theta_dot": ("rad/s", "rolling rate of the sphere"),
+    "alpha_dot": ("rad/s", "rate of the pendulum angle"),
+}
+_DERIVATIVE_UNITS = {"rad": "rad/s", "rad/s": "rad/s2"}
+
+# Outputs: name, unit, description. Computed by the CasADi-generated `outputs` Function, in this order.
+OUTPUT_NAMES = ("omega", "pendulum_angle", "linear_speed", "energy")
+_OUTPUT_INFO = {
+    "omega": ("rad/s", "rolling rate of the sphere, theta_dot (the controlled output)"),
+    "pendulum_angle": ("rad", "pendulum angle relative to the vertical, alpha - theta"),
+    "linear_speed": ("m/s", "speed of the sphere's centre over the ground, R * theta_dot"),
+    "energy": ("J", "total mechanical energy E_k + E_p"),
+}
+
+
+def _build_table() -> tuple[Variable, ...]:
+    defaults = RobotParameters()
+    rows: list[Variable] = []
+
+    def add(**kw):
+        rows.append(Variable(vr=len(rows), **kw))
+
+    for i, name in enumerate(STATE_NAMES):
+        unit, desc = _STATE_INFO[name]
+        add(name=name, kind="state", index=i, causality="local", variability="continuous", initial="exact",
+            start=0.0, unit=unit, description=desc + " (state; its start value is the initial condition)")
+    for i, name in enumerate(STATE_NAMES):
+        unit, desc = _STATE_INFO[name]
+        add(name=f"der({name})", kind="derivative", index=i, causality="local", variability="continuous",
+            initial="calculated", start=None, unit=_DERIVATIVE_UNITS[unit], description=f"derivative of {name}",
+            derivative_of=name)
+    add(name="tau", kind="input", index=0, causality="input", variability="continuous", initial=None, start=0.0,
+        unit="N.m", description="torque between shell and pendulum, acting on both coordinates")
+    for i, name in enumerate(PARAMETER_NAMES):
+        add(name=name, kind="parameter", index=i, causality="parameter",
+            variability="tunable" if name == "zeta" else "fixed", initial="exact", start=getattr(defaults, name),
+            unit=RobotParameters.unit(name), description=RobotParameters.description(name),
+            minimum=RobotParameters.minimum(name))
+    add(name="solver_step", kind="parameter", index=len(PARAMETER_NAMES), causality="parameter", variability="fixed",
+        initial="exact", start=DEFAULT_SOLVER_STEP, unit="s",
+        description="Co-Simulation only: largest internal RK4 step; each doStep takes ceil(h/solver_step) equal steps",
+        minimum="positive")
+    for i, name in enumerate(OUTPUT_NAMES):
+        unit, desc = _OUTPUT_INFO[name]
+        add(name=name, kind="output", index=i, causality="output", variability="continuous", initial="calculated",
+            start=None, unit=unit, description=desc)
+    return tuple(rows)
+
+
+VARIABLES: tuple[Variable, ...] = _build_table()
+BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
+
+
+def _of(kind: str) -> tuple[Variable, ...]:
+    return tuple(v for v in VARIABLES if v.kind == kind)
+
+
+STATES, DERIVATIVES, INPUTS, PARAMETERS, OUTPUTS = (_of(k) for k in KINDS)
