@@ -72,14 +72,22 @@ typedef struct {
 /* ---- logging ---- */
 
 static void log_message(Instance *inst, fmi2Status status, const char *category, const char *fmt, ...) {
-    char buffer[512];
+    char buffer[512], escaped[1024];
+    size_t i, j;
     va_list args;
     if (!inst || !inst->cb.logger) return;
     if (status == fmi2OK && !inst->logging_on) return; /* errors are always reported */
     va_start(args, fmt);
     vsnprintf(buffer, sizeof buffer, fmt, args);
     va_end(args);
-    inst->cb.logger(inst->cb.componentEnvironment, inst->name ? inst->name : "?", status, category, "%s", buffer);
+    /* Pass the message as the format itself, '%' doubled, so that loggers that cannot read
+     * variadic arguments (e.g. Python ctypes callbacks) receive the whole text too. */
+    for (i = 0, j = 0; buffer[i] && j + 2 < sizeof escaped; i++) {
+        if (buffer[i] == '%') escaped[j++] = '%';
+        escaped[j++] = buffer[i];
+    }
+    escaped[j] = '\0';
+    inst->cb.logger(inst->cb.componentEnvironment, inst->name ? inst->name : "?", status, category, escaped);
 }
 
 #define LOG_ERROR(inst, ...) log_message((inst), fmi2Error, "logStatusError", __VA_ARGS__)
