@@ -51,6 +51,41 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+class UsageError(Exception):
+    """A command-line or input problem: one line on stderr, exit status 2."""
+
+
+def _cmd_build_fmu(args: argparse.Namespace) -> int:
+    from fmpy import read_model_description
+
+    from fmu import build_fmu
+
+    path = build_fmu(args.out, rebuild=args.rebuild)
+    md = read_model_description(path)
+    interfaces = [name for name, present in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
+                  if present]
+    print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces {', '.join(interfaces)}")
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    import zipfile
+    from pathlib import Path
+
+    from fmpy.validation import validate_fmu
+
+    path = Path(args.path)
+    if not path.is_file():
+        raise UsageError(f"{path}: no such FMU file")
+    if not zipfile.is_zipfile(path):
+        raise UsageError(f"{path}: not an FMU (not a zip archive)")
+    problems = validate_fmu(str(path))
+    for problem in problems:
+        print(f"{path}: {problem}", file=sys.stderr)
+    print(f"{path}: {len(problems)} problem{'s' if len(problems) != 1 else ''} found")
+    return 1 if problems else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spherebot",
@@ -67,13 +102,33 @@ def build_parser() -> argparse.ArgumentParser:
     derive.add_argument("--points", type=int, default=1000, help="random points for --check (default 1000)")
     derive.add_argument("--seed", type=int, default=0, help="random seed for --check (default 0)")
     derive.set_defaults(handler=_cmd_derive)
+
+    build = sub.add_parser("build-fmu", help="write SphericalRobot.fmu (FMI 2.0, Model Exchange and Co-Simulation)")
+    build.add_argument("--out", metavar="DIR", default=".", help="directory to write SphericalRobot.fmu into (default .)")
+    build.add_argument("--rebuild", action="store_true", help="rebuild even if the cached FMU is current")
+    build.set_defaults(handler=_cmd_build_fmu)
+
+    validate = sub.add_parser("validate", help="validate any FMU with FMPy's checks; exit 1 on problems")
+    validate.add_argument("path", metavar="PATH", help="the .fmu file")
+    validate.set_defaults(handler=_cmd_validate)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    return args.handler(args)
+    if args.debug:
+        return args.handler(args)
+    from fmu.build import BuildError
+
+    try:
+        return args.handler(args)
+    except UsageError as exc:
+        print(f"spherebot: error: {exc}", file=sys.stderr)
+        return 2
+    except BuildError as exc:
+        print(f"spherebot: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

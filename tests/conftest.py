@@ -14,8 +14,11 @@ def fmu_cache(tmp_path_factory):
     """A private build cache for the session, so tests never depend on a user's cache."""
     import os
 
-    path = tmp_path_factory.mktemp("fmu-cache")
     old = os.environ.get("SPHEREBOT_CACHE_DIR")
+    if os.environ.get("SPHEREBOT_TEST_SANITIZED") == "1" and old:
+        yield old  # the sanitized child run reuses the FMU its parent built (see test_sanitizers.py)
+        return
+    path = tmp_path_factory.mktemp("fmu-cache")
     os.environ["SPHEREBOT_CACHE_DIR"] = str(path)
     yield path
     if old is None:
@@ -27,6 +30,9 @@ def fmu_cache(tmp_path_factory):
 @pytest.fixture(scope="session")
 def fmu_path(fmu_cache):
     """SphericalRobot.fmu built from the current sources with the system compiler."""
+    import os
+
     from fmu import build_fmu
 
-    return build_fmu()
+    # SPHEREBOT_TEST_SANITIZED=1: the same tests against an ASan/UBSan build (see test_sanitizers.py).
+    return build_fmu(sanitize=os.environ.get("SPHEREBOT_TEST_SANITIZED") == "1")

@@ -158,6 +158,14 @@ def test_model_exchange_and_co_simulation_agree_with_casadi(fmu_path, eom):
     assert np.ptp(reference_cs) > 0.5  # the torque really moved the robot
 
 
+def test_simulate_fmu_runs_both_interfaces(fmu_path):
+    results = [simulate_fmu(fmu_path, fmi_type=kind, stop_time=3.0, input=torque_input(), output=["theta_dot"],
+                            output_interval=1e-2) for kind in ("ModelExchange", "CoSimulation")]
+    me_on_cs_grid = np.interp(results[1]["time"], results[0]["time"], results[0]["theta_dot"])
+    assert np.max(np.abs(me_on_cs_grid - results[1]["theta_dot"])) < 1e-3
+    assert np.ptp(results[0]["theta_dot"]) > 0.5
+
+
 def run_cs(opened, steps, h=1e-3, tau=lambda k: 0.3 * np.sin(0.01 * k)):
     out = []
     for k in range(steps):

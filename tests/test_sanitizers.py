@@ -1,0 +1,41 @@
+"""The FMU tests again, against a build with -fsanitize=address,undefined: zero reports."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def sanitizer_runtime() -> str:
+    cc = os.environ.get("CC", "cc")
+    path = subprocess.run([cc, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    if not path or not os.path.isabs(path) or not os.path.exists(path):
+        pytest.fail(f"the compiler '{cc}' has no AddressSanitizer runtime (libasan.so): install gcc's libasan")
+    return path
+
+
+def test_fmu_suite_under_address_and_undefined_behaviour_sanitizers(fmu_cache, tmp_path):
+    """Runs tests/test_fmu.py in a child process with libasan preloaded.
+
+    CasADi's plugins are dlopen'ed with RTLD_DEEPBIND, which the sanitizer runtime refuses,
+    so the sanitized FMU is built here, in the parent, and the child skips the one test that
+    integrates with CasADi's CVODES plugin (its FMU side is covered by the simulate test).
+    """
+    from fmu import build_fmu
+
+    build_fmu(sanitize=True)
+    env = dict(os.environ, SPHEREBOT_TEST_SANITIZED="1", SPHEREBOT_CACHE_DIR=str(fmu_cache),
+               LD_PRELOAD=sanitizer_runtime(),
+               # Python itself is not instrumented and keeps memory until exit: leaks are not ours to judge here.
+               ASAN_OPTIONS="detect_leaks=0:abort_on_error=1", UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-x",
+                           str(ROOT / "tests" / "test_fmu.py"), "-k", "not rebuilds and not agree_with_casadi"],
+                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
+    report = done.stdout[-3000:] + done.stderr[-3000:]
+    assert done.returncode == 0, report
+    assert "AddressSanitizer" not in done.stderr and "runtime error" not in done.stderr, report
+    assert " passed" in done.stdout
