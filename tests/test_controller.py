@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controller import ControllerConfig, ControllerConfigError, FuzzyNeuralNetwork, make_controller
@@ -105,10 +105,11 @@ def test_smooth_sign():
     assert smooth_sign(-1e9, 0.05) == pytest.approx(-1.0)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)  # seeded: the same cases in CI as here
 @given(alpha=st.floats(0.5, 5.0), b_fraction=st.floats(0.0, 0.8), tau_mean=st.floats(-3, 3),
        tau_amp=st.floats(0.05, 2.0), input_amp=st.floats(0.0, 1.0), input_freq=st.floats(0.1, 3.0),
        seed=st.integers(0, 2**31))
+@example(alpha=0.5, b_fraction=0.5, tau_mean=2.0, tau_amp=1.0, input_amp=0.0, input_freq=1.0, seed=0)  # t_h > 13 s
 def test_theorem1_learning_error_reaches_the_sliding_band_in_finite_time(
         alpha, b_fraction, tau_mean, tau_amp, input_amp, input_freq, seed):
     """Theorem 1: with |tau_dot| <= B < alpha, tau_c = tau_n + tau reaches a small band in bounded time.
@@ -131,21 +132,20 @@ def test_theorem1_learning_error_reaches_the_sliding_band_in_finite_time(
                              rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3)
     fnn.consequents = list(rng.uniform(-1, 1, 9))
     eta = delta * (alpha + B) / (alpha - B)
-    tau_c0 = None
-    history = []
-    for k in range(int(12.0 / dt)):
+    history, t_h, k = [], None, 0
+    while t_h is None or k * dt <= 1.1 * t_h + 0.5:  # simulate past the bound, however long it is
         t = k * dt
         x1 = input_amp * math.sin(input_freq * t)
         x1d = input_amp * input_freq * math.cos(input_freq * t)
         x2d = -input_amp * input_freq**2 * math.sin(input_freq * t)
         tau = tau_mean + tau_amp * math.sin(freq * t)
         tau_c = fnn.output(x1, x1d) + tau
-        tau_c0 = tau_c if tau_c0 is None else tau_c0
+        if t_h is None:
+            t_h = max(0.0, 2 * (abs(tau_c) - eta) / (alpha - B))
         fnn.adapt(x1, x1d, x1d, x2d, tau_c, dt)
         history.append(abs(tau_c))
+        k += 1
     history = np.array(history)
-    t_h = max(0.0, 2 * (abs(tau_c0) - eta) / (alpha - B))
-    assert 1.1 * t_h + dt < 12.0 - 1.0
     reached = int(np.argmax(history < eta))
     assert history[reached] < eta, f"|tau_c| never fell below eta = {eta:.4g}"
     assert reached * dt <= 1.1 * t_h + dt, f"reached eta at {reached * dt:.3f} s, bound {t_h:.3f} s"
