@@ -7,14 +7,16 @@ of plants or FMUs.
 Choices where the paper is silent
 ---------------------------------
 * PID: the PD law in series with a PI block a + b/s (see `conventional.PIDLaw`).
-* Learning rate alpha = 1 N.m/s by default. Theorem 1 needs alpha > B_tau_dot. In the
-  paper's scenarios the torque settles at zeta * omega_d <= 0.4 N.m (nominal) to
-  1.6 N.m (zeta = 0.8, omega_d = 2) and moves between such levels within about a
-  second once the step's derivative kick has passed, so |tau_dot| of order 1 N.m/s
-  outside the steps themselves; alpha = 1 meets the condition there. At a reference
-  step the backward-difference derivative kicks tau by about k_d * delta_omega / h
-  (50 N.m at 1 ms), which no finite alpha dominates: the condition is reported as
-  not held over a whole run with steps, and that is a fact of the paper's set-up.
+* Learning rate alpha = 100 N.m/s by default, chosen by a sensitivity study on the
+  paper's nominal scenario (`spherebot study learning-rate`; table in the README):
+  the 2 % settling time of PD+FNN and PID+FNN falls steadily as alpha grows to 100
+  and only marginally beyond, while above 100 the learning error no longer stays near
+  zero (RMS(tau_c)/RMS(tau_n) over each segment's last second is 0.15 at 200 and 0.49
+  at 500, against < 0.001 at 100): the network starts to chatter. Theorem 1's condition
+  alpha > B_tau_dot holds between the reference steps with this margin; at a step the
+  backward-difference derivative kicks tau by about k_d * delta_omega / h (50 N.m in
+  1 ms), which no finite alpha dominates, so over a whole run with steps the condition
+  is reported as not held: a fact of the paper's set-up.
 * Initial FNN parameters: see `FuzzyNeuralNetwork.from_config`.
 """
 

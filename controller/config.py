@@ -38,8 +38,8 @@ class ControllerConfig:
         The paper's PI coefficient "beta" [1/s]. Paper: 2.
     learning_rate : float
         The sliding-mode learning rate alpha [N.m/s], the largest rate at which the FNN's
-        output moves (Theorem 1 asks alpha > B_tau_dot). Not in the paper; see the
-        controller package's docs for the choice.
+        output moves (Theorem 1 asks alpha > B_tau_dot). Not in the paper; default 100,
+        chosen by the sensitivity study in the controller package's docs.
     delta : float
         Smoothing of sgn(tau_c) as tau_c/(|tau_c| + delta) [N.m]. Paper: 0.05.
     n_error_sets, n_error_rate_sets : int
@@ -60,7 +60,7 @@ class ControllerConfig:
     k_d: float = _setting(0.05, "non-negative", "derivative gain")
     pi_proportional: float = _setting(1.0, "positive", "PI block proportional coefficient (paper's alpha)")
     pi_integral: float = _setting(2.0, "non-negative", "PI block integral coefficient (paper's beta)")
-    learning_rate: float = _setting(1.0, "positive", "sliding-mode learning rate")
+    learning_rate: float = _setting(100.0, "positive", "sliding-mode learning rate")
     delta: float = _setting(0.05, "positive", "sgn smoothing")
     n_error_sets: int = _setting(3, "count", "membership functions on the error")
     n_error_rate_sets: int = _setting(3, "count", "membership functions on the error rate")

@@ -86,6 +86,71 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 1 if problems else 0
 
 
+EXIT_INTERRUPTED = 130
+
+
+class _StopFlag:
+    """Turns SIGINT/SIGTERM into a request the master polls, so the rows so far are written."""
+
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+    def install(self):
+        import signal
+
+        def handler(signum, frame):
+            self.signal = signum
+
+        self._previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def restore(self):
+        import signal
+
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+
+
+def _resolve_fmu(path):
+    from fmu import build_fmu
+
+    return path if path is not None else build_fmu()
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from controller import CONTROLLER_KINDS
+    from cosim.master import run
+    from cosim.results import check_output_path, write_run
+    from cosim.scenario import load_scenario
+
+    if args.controller not in CONTROLLER_KINDS:
+        raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+    out = check_output_path(args.out)
+    scenario = load_scenario(args.scenario)
+    fmu_path = _resolve_fmu(args.fmu)
+    stop = _StopFlag().install()
+    try:
+        result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps,
+                     log_parameters=args.log_parameters, stop_requested=stop)
+    finally:
+        stop.restore()
+    write_run(out, result, fmu_path)
+    if result.diverged:
+        print(f"spherebot: error: {result.message}; the {len(result.rows)} rows so far are in {out}, "
+              "flagged in its sidecar", file=sys.stderr)
+        return 1
+    if result.interrupted:
+        print(f"spherebot: {result.message}; the {len(result.rows)} rows so far are in {out}, marked incomplete",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"{out}: {len(result.rows)} rows, {scenario.name} with {args.controller} ({args.mode}), "
+          f"{result.wall_time:.2f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spherebot",
@@ -111,6 +176,18 @@ def build_parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="validate any FMU with FMPy's checks; exit 1 on problems")
     validate.add_argument("path", metavar="PATH", help="the .fmu file")
     validate.set_defaults(handler=_cmd_validate)
+
+    simulate = sub.add_parser("simulate", help="co-simulate one scenario with one controller; write CSV + JSON")
+    simulate.add_argument("--scenario", required=True, metavar="NAME|FILE",
+                          help="nominal, noisy, damping-steps, or a scenario .toml file")
+    simulate.add_argument("--controller", required=True, metavar="KIND", help="pd, pd-fnn, pid or pid-fnn")
+    simulate.add_argument("--out", required=True, metavar="FILE.csv", help="the CSV to write (sidecar: FILE.json)")
+    simulate.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
+    simulate.add_argument("--mode", choices=("me", "cs"), default="me",
+                          help="me: the master integrates (RK4); cs: the FMU's doStep (default me)")
+    simulate.add_argument("--substeps", type=int, default=1, metavar="N", help="RK4 steps per sampling period (me)")
+    simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
+    simulate.set_defaults(handler=_cmd_simulate)
     return parser
 
 
@@ -119,14 +196,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.debug:
         return args.handler(args)
+    from cosim.errors import ConfigurationError, FMIStatusError
     from fmu.build import BuildError
 
     try:
         return args.handler(args)
-    except UsageError as exc:
+    except (UsageError, ConfigurationError) as exc:
         print(f"spherebot: error: {exc}", file=sys.stderr)
         return 2
-    except BuildError as exc:
+    except (BuildError, FMIStatusError) as exc:
         print(f"spherebot: error: {exc}", file=sys.stderr)
         return 1
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from plant_model import PARAMETER_NAMES, RobotParameters
-from plant_model.derivation import STATE_NAMES
+from plant_model.state import STATE_NAMES
 
 __all__ = ["Variable", "VARIABLES", "BY_NAME", "STATES", "DERIVATIVES", "INPUTS", "PARAMETERS", "OUTPUTS",
            "OUTPUT_NAMES", "MODEL_NAME", "DEFAULT_SOLVER_STEP"]

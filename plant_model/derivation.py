@@ -18,6 +18,7 @@ from typing import Callable
 import casadi as ca
 
 from .parameters import PARAMETER_NAMES
+from .state import STATE_NAMES
 
 __all__ = [
     "STATE_NAMES",
@@ -28,8 +29,6 @@ __all__ = [
     "EquationsOfMotion",
     "derive",
 ]
-
-STATE_NAMES = ("theta", "alpha", "theta_dot", "alpha_dot")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,185 @@
+"""The master algorithm: sample, control, hold, advance; one row per communication step.
+
+Per step k (t_k = k h):
+  read omega(t_k) -> add measurement noise -> controller -> set tau (held over the step)
+  -> advance the FMU to t_k + h, applying any damping change at its exact time.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from controller import make_controller
+from fmu.variables import BY_NAME
+
+from .errors import SimulationDiverged
+from .plant_fmu import PlantFMU
+from .scenario import Scenario
+
+__all__ = ["COLUMNS", "OMEGA_BOUND", "RunResult", "noise_std", "run", "schedule_value"]
+
+COLUMNS = ("time", "reference", "omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta")
+OMEGA_BOUND = 1e3  # rad/s: far beyond any physical rolling rate of this robot; past it the run has diverged
+_EVENT_TOLERANCE = 1e-12  # s
+
+
+@dataclass
+class RunResult:
+    """The rows of one run and what is known about it."""
+
+    scenario: Scenario
+    kind: str
+    mode: str
+    columns: tuple[str, ...]
+    rows: list = field(default_factory=list)
+    complete: bool = False
+    diverged: bool = False
+    interrupted: bool = False
+    message: str = ""
+    wall_time: float = 0.0
+    theorem1_condition_held: bool | None = None
+    max_abs_tau_rate: float = 0.0
+    fmu_guid: str = ""
+    controller_settings: dict = field(default_factory=dict)
+    noise_std: float = 0.0
+
+    def array(self, name: str) -> np.ndarray:
+        index = self.columns.index(name)
+        return np.array([row[index] for row in self.rows])
+
+
+def schedule_value(schedule, t: float, default: float) -> float:
+    """Value of a piecewise-constant schedule [(t_i, v_i)] at t: v_i of the last t_i <= t, else default."""
+    value = default
+    for t_i, v_i in schedule:
+        if t_i <= t + _EVENT_TOLERANCE:
+            value = v_i
+        else:
+            break
+    return value
+
+
+def noise_std(scenario: Scenario) -> float:
+    """Standard deviation [rad/s] of the measurement noise for the scenario's SNR.
+
+    SNR_dB = 10 log10(P_signal / sigma^2), with P_signal the time-averaged power (mean
+    square) of the reference omega_d over [0, stop_time]: the signal the output is meant
+    to follow, known before the run, so the noise level does not depend on the controller.
+    """
+    if scenario.snr_db is None:
+        return 0.0
+    bounds = [t for t, _ in scenario.reference] + [scenario.stop_time]
+    power = sum(v * v * (bounds[k + 1] - bounds[k]) for k, (_, v) in enumerate(scenario.reference))
+    power /= scenario.stop_time
+    return math.sqrt(power / 10 ** (scenario.snr_db / 10))
+
+
+def _parameter_columns(fnn) -> tuple[str, ...]:
+    names = [f"c_a_{i + 1}" for i in range(fnn.n_a)] + [f"sigma_a_{i + 1}" for i in range(fnn.n_a)]
+    names += [f"c_b_{j + 1}" for j in range(fnn.n_b)] + [f"sigma_b_{j + 1}" for j in range(fnn.n_b)]
+    names += [f"f_{i + 1}_{j + 1}" for i in range(fnn.n_a) for j in range(fnn.n_b)]
+    return tuple(names)
+
+
+def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: int = 1,
+        log_parameters: bool = False, progress=None, stop_requested=lambda: False) -> RunResult:
+    """Run one scenario with one controller kind against the FMU.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    kind : {"pd", "pd-fnn", "pid", "pid-fnn"}
+    fmu_path : path
+        SphericalRobot.fmu.
+    mode : {"me", "cs"}
+    substeps : int, optional
+        RK4 steps per sampling period in ME.
+    log_parameters : bool, optional
+        Add the FNN's parameters as columns.
+    progress : callable, optional
+        ``progress(fraction)`` called about a hundred times.
+    stop_requested : callable, optional
+        Polled every step; when true the run stops and is marked interrupted.
+
+    Returns
+    -------
+    RunResult
+        Complete, or stopped early with `diverged` or `interrupted` set and `message`.
+    """
+    started = _time.perf_counter()
+    config = scenario.controller_config(kind)
+    controller = make_controller(config)
+    fnn = controller.fnn
+    columns = COLUMNS + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())
+    log_fnn = len(columns) > len(COLUMNS)
+    result = RunResult(scenario=scenario, kind=kind, mode=mode, columns=columns,
+                       controller_settings=asdict(config), noise_std=noise_std(scenario))
+    h, n_steps = scenario.step, scenario.steps
+    zeta = scenario.initial_zeta()
+    damping = list(scenario.damping)
+    reference = scenario.reference
+    rng = np.random.default_rng(scenario.seed)
+    noise = (rng.standard_normal(n_steps + 1) * result.noise_std).tolist() if result.noise_std else None
+    rows = result.rows
+    report_every = max(1, n_steps // 100)
+
+    start_values = dict(scenario.plant)
+    start_values.update(scenario.initial)
+    with PlantFMU(fmu_path, mode, substeps=substeps) as plant:
+        result.fmu_guid = plant.guid
+        plant.initialize(start_values)
+        try:
+            for k in range(n_steps + 1):
+                t = k * h
+                while damping and damping[0][0] <= t + _EVENT_TOLERANCE:  # a change due now
+                    zeta = damping.pop(0)[1]
+                    plant.set_tunable("zeta", zeta)
+                omega = plant.omega()
+                measured = omega + noise[k] if noise else omega
+                omega_d = schedule_value(reference, t, reference[0][1])
+                step = controller.step(omega_d, measured, h)
+                row = (t, omega_d, omega, measured, step.error, step.tau, step.tau_c, step.tau_n, zeta)
+                if log_fnn:
+                    p = fnn.parameters()
+                    row += tuple(p["c_a"] + p["sigma_a"] + p["c_b"] + p["sigma_b"] + p["f"])
+                rows.append(row)
+                if not (math.isfinite(omega) and abs(omega) <= OMEGA_BOUND and math.isfinite(step.tau)):
+                    raise SimulationDiverged(
+                        f"the run diverged at t = {t:.6g} s (omega = {omega:.6g} rad/s, tau = {step.tau:.6g} N.m; "
+                        f"bound |omega| <= {OMEGA_BOUND:g} rad/s)")
+                if k == n_steps:
+                    break
+                if stop_requested():
+                    result.interrupted = True
+                    result.message = f"interrupted at t = {t:.6g} s"
+                    break
+                plant.set_tau(step.tau)
+                t_next = (k + 1) * h
+                # A damping change strictly inside the step: advance to it, apply it, go on.
+                t_now = t
+                while damping and damping[0][0] < t_next - _EVENT_TOLERANCE:
+                    t_event, zeta = damping.pop(0)
+                    if t_event > t_now + _EVENT_TOLERANCE:
+                        plant.advance(t_event - t_now)
+                        t_now = t_event
+                    plant.set_tunable("zeta", zeta)
+                plant.advance(t_next - t_now)
+                plant.time = t_next  # no drift: the grid is k h exactly
+                if progress is not None and k % report_every == 0:
+                    progress(k / n_steps)
+            else:
+                pass
+            result.complete = not result.interrupted
+        except SimulationDiverged as exc:
+            result.diverged = True
+            result.message = str(exc)
+    result.theorem1_condition_held = controller.theorem1_condition_held
+    result.max_abs_tau_rate = controller.max_abs_tau_rate
+    result.wall_time = _time.perf_counter() - started
+    if progress is not None:
+        progress(1.0)
+    return result

@@ -1,0 +1,242 @@
+"""The plant FMU seen from the master: load, check, initialize, step (ME with RK4, or CS)."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+from fmu.variables import BY_NAME, INPUTS, OUTPUT_NAMES, PARAMETERS, STATES
+
+from .errors import FMIStatusError, FMUError
+
+__all__ = ["PlantFMU", "REQUIRED_VARIABLES"]
+
+# What the master reads and writes; an FMU lacking any of them is not a SphericalRobot FMU.
+REQUIRED_VARIABLES = tuple(v.name for v in STATES + INPUTS + PARAMETERS) + OUTPUT_NAMES[:1]
+
+_c_double_p = ctypes.POINTER(ctypes.c_double)
+_c_uint_p = ctypes.POINTER(ctypes.c_uint)
+
+
+def _read_model_description(path: Path):
+    from fmpy import read_model_description
+
+    if not path.exists():
+        raise FMUError(f"{path}: no such FMU file")
+    if not path.is_file():
+        raise FMUError(f"{path}: is not a file")
+    if not zipfile.is_zipfile(path):
+        raise FMUError(f"{path}: not an FMU (not a zip archive)")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if "modelDescription.xml" not in archive.namelist():
+                raise FMUError(f"{path}: not an FMU (no modelDescription.xml in the archive)")
+            bad = archive.testzip()
+            if bad is not None:
+                raise FMUError(f"{path}: corrupt archive (entry '{bad}' fails its CRC check)")
+    except zipfile.BadZipFile as exc:
+        raise FMUError(f"{path}: corrupt archive ({exc})") from None
+    try:
+        return read_model_description(str(path), validate=False)
+    except Exception as exc:  # FMPy raises assorted errors for unreadable XML
+        raise FMUError(f"{path}: unreadable modelDescription.xml ({exc})") from None
+
+
+class PlantFMU:
+    """One instance of the plant FMU in Model Exchange ("me") or Co-Simulation ("cs").
+
+    Every FMI call is checked: any status other than fmi2OK raises `FMIStatusError`
+    naming the function and the status.
+
+    Parameters
+    ----------
+    path : path
+        The .fmu file.
+    mode : {"me", "cs"}
+        me: the master integrates with fixed-step RK4 (``substeps`` per communication
+        step); cs: the FMU's own solver, by fmi2DoStep.
+    substeps : int, optional
+        RK4 steps per communication step in ME (default 1).
+    """
+
+    def __init__(self, path, mode: str = "me", substeps: int = 1):
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+        self.path = Path(path)
+        self.mode = mode
+        self.substeps = int(substeps)
+        md = _read_model_description(self.path)
+        names = {v.name for v in md.modelVariables}
+        missing = [n for n in REQUIRED_VARIABLES if n not in names]
+        if missing:
+            raise FMUError(f"{self.path}: not a SphericalRobot FMU (model '{md.modelName}' lacks the variables "
+                           f"{', '.join(missing)})")
+        interface = md.modelExchange if mode == "me" else md.coSimulation
+        if interface is None:
+            raise FMUError(f"{self.path}: has no {'Model Exchange' if mode == 'me' else 'Co-Simulation'} interface")
+        self.model_description = md
+        self.guid = md.guid
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self._unzipdir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="spherebot-run-"))
+        cls = FMU2Model if mode == "me" else FMU2Slave
+        try:
+            self.fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, modelIdentifier=interface.modelIdentifier,
+                           instanceName="plant")
+            self.fmu.instantiate()
+        except Exception as exc:
+            self.close()
+            raise FMUError(f"{self.path}: cannot be instantiated ({exc}); is the GUID or the binary wrong?") from None
+        self._bind()
+        self.time = 0.0
+
+    def _bind(self):
+        dll = self.fmu.dll
+        signatures = {
+            "fmi2SetReal": [ctypes.c_void_p, _c_uint_p, ctypes.c_size_t, _c_double_p],
+            "fmi2GetReal": [ctypes.c_void_p, _c_uint_p, ctypes.c_size_t, _c_double_p],
+        }
+        if self.mode == "me":
+            signatures.update({
+                "fmi2SetTime": [ctypes.c_void_p, ctypes.c_double],
+                "fmi2SetContinuousStates": [ctypes.c_void_p, _c_double_p, ctypes.c_size_t],
+                "fmi2GetContinuousStates": [ctypes.c_void_p, _c_double_p, ctypes.c_size_t],
+                "fmi2GetDerivatives": [ctypes.c_void_p, _c_double_p, ctypes.c_size_t],
+                "fmi2CompletedIntegratorStep": [ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_int),
+                                                ctypes.POINTER(ctypes.c_int)],
+            })
+        else:
+            signatures["fmi2DoStep"] = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        self._f = {}
+        for name, argtypes in signatures.items():
+            function = getattr(dll, name)
+            function.argtypes = argtypes
+            function.restype = ctypes.c_int
+            self._f[name] = function
+        self._c = self.fmu.component
+        self._vr_tau = (ctypes.c_uint * 1)(self.vr["tau"])
+        self._vr_omega = (ctypes.c_uint * 1)(self.vr["omega"])
+        self._one = (ctypes.c_double * 1)()
+        self._x = (ctypes.c_double * len(STATES))()
+        self._k = [(ctypes.c_double * len(STATES))() for _ in range(4)]
+        self._xt = (ctypes.c_double * len(STATES))()
+        self._flags = (ctypes.c_int(), ctypes.c_int())
+
+    def _check(self, name: str, status: int) -> None:
+        if status != 0:
+            raise FMIStatusError(name, status, self.time)
+
+    def _fmpy(self, name: str, call, *args):
+        """A setup call through FMPy, its exception turned into ours (FMPy ignores fmi2Warning)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return call(*args)
+        except FMICallException as exc:
+            raise FMIStatusError(name, exc.status, self.time) from None
+
+    def initialize(self, values: dict[str, float], start_time: float = 0.0) -> None:
+        """Set parameters and initial states, then initialize (ME ends in continuous-time mode)."""
+        unknown = [k for k in values if k not in self.vr]
+        if unknown:
+            raise FMUError(f"{self.path}: has no variables {', '.join(unknown)}")
+        self.time = start_time
+        self._fmpy("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
+        self._fmpy("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+        if values:
+            self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[k] for k in values], [float(v) for v in values.values()])
+        self._fmpy("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        if self.mode == "me":
+            self._new_discrete_states()
+            self._fmpy("fmi2EnterContinuousTimeMode", self.fmu.enterContinuousTimeMode)
+
+    def _new_discrete_states(self):
+        from fmpy.fmi2 import fmi2EventInfo
+
+        info = fmi2EventInfo()
+        info.newDiscreteStatesNeeded = 1
+        while info.newDiscreteStatesNeeded:
+            self._fmpy("fmi2NewDiscreteStates", self.fmu.fmi2NewDiscreteStates, self._c, ctypes.byref(info))
+
+    def get(self, names) -> list[float]:
+        return self._fmpy("fmi2GetReal", self.fmu.getReal, [self.vr[n] for n in names])
+
+    def omega(self) -> float:
+        self._check("fmi2GetReal", self._f["fmi2GetReal"](self._c, self._vr_omega, 1, self._one))
+        return self._one[0]
+
+    def set_tau(self, tau: float) -> None:
+        self._one[0] = tau
+        self._check("fmi2SetReal", self._f["fmi2SetReal"](self._c, self._vr_tau, 1, self._one))
+
+    def set_tunable(self, name: str, value: float) -> None:
+        """Change a tunable parameter now: ME through event mode, CS between steps."""
+        if self.mode == "me":
+            self._fmpy("fmi2EnterEventMode", self.fmu.enterEventMode)
+            self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[name]], [value])
+            self._new_discrete_states()
+            self._fmpy("fmi2EnterContinuousTimeMode", self.fmu.enterContinuousTimeMode)
+        else:
+            self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[name]], [value])
+
+    def advance(self, h: float) -> None:
+        """Advance from self.time to self.time + h with the input held."""
+        if self.mode == "cs":
+            self._check("fmi2DoStep", self._f["fmi2DoStep"](self._c, self.time, h, 1))
+            self.time += h
+            return
+        f, c, n = self._f, self._c, len(STATES)
+        x, xt, (k1, k2, k3, k4) = self._x, self._xt, self._k
+        self._check("fmi2GetContinuousStates", f["fmi2GetContinuousStates"](c, x, n))
+        dt = h / self.substeps
+        for s in range(self.substeps):
+            t0 = self.time + s * dt
+            self._check("fmi2GetDerivatives", f["fmi2GetDerivatives"](c, k1, n))
+            for i in range(n):
+                xt[i] = x[i] + 0.5 * dt * k1[i]
+            self._stage(t0 + 0.5 * dt, xt, k2)
+            for i in range(n):
+                xt[i] = x[i] + 0.5 * dt * k2[i]
+            self._stage(t0 + 0.5 * dt, xt, k3)
+            for i in range(n):
+                xt[i] = x[i] + dt * k3[i]
+            self._stage(t0 + dt, xt, k4)
+            for i in range(n):
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            self._check("fmi2SetTime", f["fmi2SetTime"](c, t0 + dt))
+            self._check("fmi2SetContinuousStates", f["fmi2SetContinuousStates"](c, x, n))
+        self.time += h
+        enter, terminate = self._flags
+        self._check("fmi2CompletedIntegratorStep",
+                    f["fmi2CompletedIntegratorStep"](c, 1, ctypes.byref(enter), ctypes.byref(terminate)))
+
+    def _stage(self, t, xt, k):
+        f, c, n = self._f, self._c, len(STATES)
+        self._check("fmi2SetTime", f["fmi2SetTime"](c, t))
+        self._check("fmi2SetContinuousStates", f["fmi2SetContinuousStates"](c, xt, n))
+        self._check("fmi2GetDerivatives", f["fmi2GetDerivatives"](c, k, n))
+
+    def close(self) -> None:
+        fmu = getattr(self, "fmu", None)
+        if fmu is not None:
+            try:
+                fmu.terminate()
+            except Exception:
+                pass  # terminating after a failed call may itself fail; freeing still must happen
+            try:
+                fmu.freeInstance()
+            except Exception:
+                pass
+            self.fmu = None
+        if getattr(self, "_unzipdir", None):
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

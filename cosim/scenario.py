@@ -1,0 +1,245 @@
+"""Scenarios: what to simulate, read from TOML and validated with messages that name file, key and value.
+
+A scenario file has these sections (all but [simulation] and [reference] optional):
+
+    [simulation]  stop_time [s] (> 0), step [s] (> 0, the sampling period)
+    [plant]       any FMU parameter: M_s, m_p, R, l, g, I_s, I_p, zeta, solver_step
+    [initial]     initial state: theta, alpha [rad], theta_dot, alpha_dot [rad/s]
+    [reference]   steps = [[t, omega_d], ...]: piecewise-constant omega_d [rad/s] from t [s] on; first t = 0
+    [damping]     steps = [[t, zeta], ...]: zeta [N.m.s/rad] changes at t [s] (before the first: plant.zeta)
+    [noise]       snr_db (> 0), seed (integer >= 0): white Gaussian noise on the measured omega
+    [controller]  any ControllerConfig setting but `kind` (chosen on the command line)
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+
+from controller import ControllerConfig, ControllerConfigError
+from plant_model import PARAMETER_NAMES, ParameterError, RobotParameters
+
+from .errors import ConfigurationError
+
+__all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario"]
+
+BUILT_IN_SCENARIOS = ("nominal", "noisy", "damping-steps")
+STATE_KEYS = ("theta", "alpha", "theta_dot", "alpha_dot")
+_CONTROLLER_KEYS = tuple(f.name for f in fields(ControllerConfig) if f.name != "kind")
+_SCHEMA: dict[str, tuple[str, ...]] = {
+    "simulation": ("stop_time", "step"),
+    "plant": PARAMETER_NAMES + ("solver_step",),
+    "initial": STATE_KEYS,
+    "reference": ("steps",),
+    "damping": ("steps",),
+    "noise": ("snr_db", "seed"),
+    "controller": _CONTROLLER_KEYS,
+}
+_REQUIRED = {"simulation": ("stop_time", "step"), "reference": ("steps",)}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    Attributes
+    ----------
+    name : str
+        The built-in name or the file's stem.
+    source : str
+        Where it was read from (for messages and the results' sidecar).
+    stop_time, step : float
+        Simulated time and sampling period [s].
+    plant : dict
+        FMU parameter values that differ from the FMU's defaults.
+    initial : dict
+        Initial state values that differ from zero.
+    reference, damping : tuple of (t, value)
+        Piecewise-constant schedules.
+    snr_db : float or None
+        Output signal-to-noise ratio [dB]; None for no noise.
+    seed : int
+        Noise seed.
+    controller : dict
+        Settings that override the controller defaults.
+    """
+
+    name: str
+    source: str
+    stop_time: float
+    step: float
+    reference: tuple[tuple[float, float], ...]
+    plant: dict = field(default_factory=dict)
+    initial: dict = field(default_factory=dict)
+    damping: tuple[tuple[float, float], ...] = ()
+    snr_db: float | None = None
+    seed: int = 0
+    controller: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of sampling periods in the run."""
+        return int(round(self.stop_time / self.step))
+
+    def parameters(self) -> RobotParameters:
+        return RobotParameters(**{k: v for k, v in self.plant.items() if k in PARAMETER_NAMES})
+
+    def initial_zeta(self) -> float:
+        return self.parameters().zeta
+
+    def controller_config(self, kind: str) -> ControllerConfig:
+        return ControllerConfig(kind=kind, **self.controller)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "source": self.source, "stop_time": self.stop_time, "step": self.step,
+                "plant": dict(self.plant), "initial": dict(self.initial),
+                "reference": [list(s) for s in self.reference], "damping": [list(s) for s in self.damping],
+                "snr_db": self.snr_db, "seed": self.seed, "controller": dict(self.controller)}
+
+
+def _suggest(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+class _Reader:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, message: str) -> ConfigurationError:
+        return ConfigurationError(f"{self.source}: {where}: {message}")
+
+    def number(self, section, key, value, rule):
+        where = f"[{section}] {key}"
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return self.fail(where, f"{value!r} is not a number; allowed: {rule}")
+        if not math.isfinite(value):
+            return self.fail(where, f"{value!r} is not finite; allowed: {rule}")
+        if rule == "a number > 0" and not value > 0:
+            return self.fail(where, f"{value!r} is out of range; allowed: {rule}")
+        if rule == "a number >= 0" and not value >= 0:
+            return self.fail(where, f"{value!r} is out of range; allowed: {rule}")
+        return None
+
+    def real(self, section, key, value, rule="a finite number"):
+        error = self.number(section, key, value, rule)
+        if error:
+            raise error
+        return float(value)
+
+    def steps(self, section, value, stop_time, value_rule, first_at_zero):
+        where = f"[{section}] steps"
+        allowed = "a list of [t, value] pairs with 0 <= t <= stop_time, times strictly increasing"
+        if not isinstance(value, list) or (first_at_zero and not value):
+            raise self.fail(where, f"{value!r} is not a non-empty list; allowed: {allowed}")
+        result, previous = [], -math.inf
+        for k, pair in enumerate(value):
+            item = f"{where}[{k}]"
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise self.fail(item, f"{pair!r} is not a [t, value] pair; allowed: {allowed}")
+            t, v = pair
+            if (error := self.number(section, f"steps[{k}] time", t, "a number >= 0")) is not None:
+                raise error
+            if (error := self.number(section, f"steps[{k}] value", v, value_rule)) is not None:
+                raise error
+            if t > stop_time:
+                raise self.fail(item, f"time {t!r} is beyond stop_time {stop_time!r}; allowed: {allowed}")
+            if not t > previous:
+                raise self.fail(item, f"time {t!r} does not follow {previous!r}; allowed: {allowed}")
+            result.append((float(t), float(v)))
+            previous = t
+        if first_at_zero and result[0][0] != 0.0:
+            raise self.fail(f"{where}[0]", f"the first time is {result[0][0]!r}; allowed: 0 (the reference "
+                                           "must be defined from the start)")
+        return tuple(result)
+
+
+def parse_scenario(data: dict, name: str, source: str) -> Scenario:
+    """Validate a scenario's parsed TOML; raise ConfigurationError naming the first problem."""
+    r = _Reader(source)
+    for section, table in data.items():
+        if section not in _SCHEMA:
+            raise r.fail(f"[{section}]", f"unknown section{_suggest(section, _SCHEMA)}; allowed: "
+                                         f"{', '.join(_SCHEMA)}")
+        if not isinstance(table, dict):
+            raise r.fail(f"[{section}]", f"{table!r} is not a table; allowed: a [{section}] table")
+        for key in table:
+            if key not in _SCHEMA[section]:
+                raise r.fail(f"[{section}] {key}", f"unknown key{_suggest(key, _SCHEMA[section])}; allowed: "
+                                                   f"{', '.join(_SCHEMA[section])}")
+    for section, keys in _REQUIRED.items():
+        for key in keys:
+            if key not in data.get(section, {}):
+                raise r.fail(f"[{section}] {key}", "missing; it is required")
+
+    sim = data["simulation"]
+    stop_time = r.real("simulation", "stop_time", sim["stop_time"], "a number > 0")
+    step = r.real("simulation", "step", sim["step"], "a number > 0")
+    if step > stop_time:
+        raise r.fail("[simulation] step", f"{step!r} is longer than stop_time {stop_time!r}; allowed: <= stop_time")
+    if stop_time / step > 1e8:
+        raise r.fail("[simulation] step", f"{step!r} gives more than 1e8 steps; allowed: stop_time/step <= 1e8")
+
+    plant = {}
+    for key, value in data.get("plant", {}).items():
+        plant[key] = r.real("plant", key, value, "a number > 0" if key == "solver_step" else "a finite number")
+    try:
+        RobotParameters(**{k: v for k, v in plant.items() if k in PARAMETER_NAMES})
+    except ParameterError as exc:
+        key = str(exc).split("'")[1]
+        raise r.fail(f"[plant] {key}", str(exc).split(": ", 1)[1]) from None
+
+    initial = {k: r.real("initial", k, v) for k, v in data.get("initial", {}).items()}
+    reference = r.steps("reference", data["reference"]["steps"], stop_time, "a finite number", first_at_zero=True)
+    damping = ()
+    if "steps" in data.get("damping", {}):
+        damping = r.steps("damping", data["damping"]["steps"], stop_time, "a number >= 0", first_at_zero=False)
+
+    noise = data.get("noise", {})
+    snr_db = r.real("noise", "snr_db", noise["snr_db"], "a number > 0") if "snr_db" in noise else None
+    seed = noise.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise r.fail("[noise] seed", f"{seed!r} is not allowed; allowed: an integer >= 0")
+
+    controller = dict(data.get("controller", {}))
+    try:
+        ControllerConfig(**controller)
+    except ControllerConfigError as exc:
+        key = str(exc).split("'")[1]
+        raise r.fail(f"[controller] {key}", str(exc).split(": ", 1)[1]) from None
+    except TypeError as exc:  # e.g. an int setting given a table
+        raise r.fail("[controller]", str(exc)) from None
+
+    return Scenario(name=name, source=source, stop_time=stop_time, step=step, reference=reference, plant=plant,
+                    initial=initial, damping=damping, snr_db=snr_db, seed=seed, controller=controller)
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name, or a scenario file by path."""
+    if name_or_path in BUILT_IN_SCENARIOS:
+        resource = resources.files("cosim").joinpath(f"scenarios/{name_or_path}.toml")
+        return parse_scenario(tomllib.loads(resource.read_text()), name_or_path, f"built-in scenario '{name_or_path}'")
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        raise ConfigurationError(f"unknown scenario '{name_or_path}'{_suggest(name_or_path, BUILT_IN_SCENARIOS)}; "
+                                 f"allowed: {', '.join(BUILT_IN_SCENARIOS)} or a path to a .toml file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigurationError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ConfigurationError(f"{path}: is a directory, not a scenario file") from None
+    except PermissionError:
+        raise ConfigurationError(f"{path}: cannot be read (permission denied)") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigurationError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path}: malformed TOML: {exc}") from None
+    return parse_scenario(data, path.stem, str(path))
