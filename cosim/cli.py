@@ -151,6 +151,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from cosim.reproduce import reproduce
+
+    fmu_path = _resolve_fmu(args.fmu)
+    outcome = reproduce(args.out, fmu_path, args.mode)
+    claims = outcome["claims"]
+    held = sum(c["reproduced"] for c in claims)
+    print(f"{args.out}: 8 runs, metrics.csv, report.md; {held} of {len(claims)} claims of the paper reproduced")
+    for c in claims:
+        print(f"  [{'yes' if c['reproduced'] else ' no'}] {c['claim']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spherebot",
@@ -188,6 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--substeps", type=int, default=1, metavar="N", help="RK4 steps per sampling period (me)")
     simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
     simulate.set_defaults(handler=_cmd_simulate)
+
+    repro = sub.add_parser("reproduce", help="the paper's eight runs, metrics, figures and report.md")
+    repro.add_argument("--out", required=True, metavar="DIR", help="directory for the results (created if needed)")
+    repro.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
+    repro.add_argument("--mode", choices=("me", "cs"), default="me", help="master mode (default me)")
+    repro.set_defaults(handler=_cmd_reproduce)
     return parser
 
 

@@ -1,0 +1,242 @@
+"""`spherebot reproduce`: the paper's eight runs, their metrics, figures and a claim-by-claim report."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ConfigurationError
+from .master import run
+from .metrics import METRIC_NAMES, run_metrics
+from .results import atomic_write, csv_bytes, write_run
+from .scenario import load_scenario
+
+__all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
+
+PAPER_RUNS = (("nominal", "pd"), ("nominal", "pd-fnn"), ("nominal", "pid"), ("nominal", "pid-fnn"),
+              ("noisy", "pid"), ("noisy", "pid-fnn"), ("damping-steps", "pid"), ("damping-steps", "pid-fnn"))
+TAKEOVER_RATIO = 0.05  # RMS(tau_c) < 5 % of RMS(tau_n): the network has taken over
+
+
+class _Progress:
+    """One line per run on stderr; on a terminal it is redrawn with the run's percentage."""
+
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total, self.stream, self.tty = total, stream, stream.isatty()
+        self.index, self.label = 0, ""
+
+    def start(self, label: str):
+        self.index += 1
+        self.label = label
+        if not self.tty:
+            print(f"[{self.index}/{self.total}] {label}", file=self.stream, flush=True)
+
+    def __call__(self, fraction: float):
+        if self.tty:
+            end = "\n" if fraction >= 1.0 else ""
+            print(f"\r[{self.index}/{self.total}] {self.label} {fraction * 100:5.1f} %", end=end, file=self.stream,
+                  flush=True)
+
+
+def _takeover_ratios(result) -> list[float]:
+    """RMS(tau_c)/RMS(tau_n) over the last second of each reference segment."""
+    t, tau_c, tau_n = result.array("time"), result.array("tau_c"), result.array("tau_n")
+    reference = result.array("reference")
+    ends = [t[k] for k in np.flatnonzero(np.diff(reference) != 0)] + [t[-1]]
+    ratios = []
+    for end in ends:
+        window = (t > end - 1.0) & (t <= end)
+        rms_n = math.sqrt(float(np.mean(tau_n[window] ** 2)))
+        ratios.append(math.sqrt(float(np.mean(tau_c[window] ** 2))) / rms_n if rms_n > 0 else math.inf)
+    return ratios
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return "never" if isinstance(x, float) and math.isnan(x) else f"{x:.{digits}f}"
+
+
+def evaluate_claims(metrics: dict, takeover: dict, zeta_nominal: float, k_p: float) -> list[dict]:
+    """Each claim of the paper's Section IV beside the measured numbers, with a verdict."""
+    def seg(run_key, name):
+        return [m[name] for m in metrics[run_key]]
+
+    def settles_faster(a, b):  # a settles strictly sooner than b (a "never" is never sooner)
+        return all((not math.isnan(x)) and (math.isnan(y) or x < y) for x, y in zip(a, b))
+
+    def no_later(a, b):  # a settles in every segment, and no later than b (both "never" does not count)
+        return all((not math.isnan(x)) and (math.isnan(y) or x <= y) for x, y in zip(a, b))
+
+    claims = []
+    refs = seg(("nominal", "pd"), "reference")
+    expected = [zeta_nominal * r / (k_p + zeta_nominal) for r in refs]
+    pd_sse = seg(("nominal", "pd"), "steady_state_error")
+    claims.append({
+        "claim": "Case 1: PD alone cannot eliminate the steady-state error",
+        "measured": "PD steady-state error " + ", ".join(_fmt(x, 4) for x in pd_sse) + " rad/s; theory "
+                    "zeta*omega_d/(k_p+zeta) = " + ", ".join(_fmt(x, 4) for x in expected),
+        "reproduced": all(abs(a - b) <= 0.02 * b for a, b in zip(pd_sse, expected))})
+    fnn_sse = seg(("nominal", "pd-fnn"), "steady_state_error")
+    claims.append({
+        "claim": "Case 1: PD + FNN has no steady-state error",
+        "measured": "PD+FNN steady-state error " + ", ".join(_fmt(x, 5) for x in fnn_sse) + " rad/s (< 0.005 asked)",
+        "reproduced": all(abs(x) < 0.005 for x in fnn_sse)})
+    pid_ts, fnn_ts = seg(("nominal", "pid"), "settling_time"), seg(("nominal", "pid-fnn"), "settling_time")
+    pid_os, fnn_os = seg(("nominal", "pid"), "overshoot"), seg(("nominal", "pid-fnn"), "overshoot")
+    pid_tr, fnn_tr = seg(("nominal", "pid"), "rise_time"), seg(("nominal", "pid-fnn"), "rise_time")
+    claims.append({
+        "claim": "Case 2: PID + FNN has a smaller settling time and overshoot than PID alone",
+        "measured": f"2 % settling PID {', '.join(_fmt(x) for x in pid_ts)} s vs PID+FNN "
+                    f"{', '.join(_fmt(x) for x in fnn_ts)} s; overshoot PID {', '.join(_fmt(x, 1) for x in pid_os)} % "
+                    f"vs PID+FNN {', '.join(_fmt(x, 1) for x in fnn_os)} %",
+        "reproduced": settles_faster(fnn_ts, pid_ts) and all(a <= b for a, b in zip(fnn_os, pid_os))})
+    claims.append({
+        "claim": "Case 2: PID + FNN has a smaller rise time than PID alone",
+        "measured": f"rise time PID {', '.join(_fmt(x) for x in pid_tr)} s vs PID+FNN "
+                    f"{', '.join(_fmt(x) for x in fnn_tr)} s",
+        "reproduced": all(a < b for a, b in zip(fnn_tr, pid_tr))})
+    n_pid, n_fnn = seg(("noisy", "pid"), "settling_time"), seg(("noisy", "pid-fnn"), "settling_time")
+    claims.append({
+        "claim": "Noise (zeta = 0.5, SNR 20 dB): PID + FNN settles, and no later than PID alone (on the true omega)",
+        "measured": f"2 % settling PID {', '.join(_fmt(x) for x in n_pid)} s vs PID+FNN "
+                    f"{', '.join(_fmt(x) for x in n_fnn)} s ('never': outside the band at the segment's end)",
+        "reproduced": no_later(n_fnn, n_pid)})
+    d_pid, d_fnn = seg(("damping-steps", "pid"), "settling_time"), seg(("damping-steps", "pid-fnn"), "settling_time")
+    claims.append({
+        "claim": "Damping steps: PID + FNN settles in under 1 s after each change, faster than PID alone "
+                 "(paper: PID about 2.5 s)",
+        "measured": f"2 % settling after the changes at 5 and 10 s: PID {', '.join(_fmt(x) for x in d_pid[1:])} s, "
+                    f"PID+FNN {', '.join(_fmt(x) for x in d_fnn[1:])} s",
+        "reproduced": all((not math.isnan(x)) and x < 1.0 for x in d_fnn[1:]) and settles_faster(d_fnn[1:], d_pid[1:])})
+    ratios = takeover[("damping-steps", "pid-fnn")]
+    claims.append({
+        "claim": "Damping steps: the PID output falls to about zero, the FNN takes over",
+        "measured": "RMS(tau_c)/RMS(tau_n) over the last second of each segment "
+                    + ", ".join(_fmt(x, 4) for x in ratios) + f" (< {TAKEOVER_RATIO} asked)",
+        "reproduced": all(x < TAKEOVER_RATIO for x in ratios)})
+    return claims
+
+
+def _figures(out: Path, results: dict) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+
+    def save(fig, name):
+        path = out / name
+        fig.tight_layout()
+        fig.savefig(path.with_suffix(".png.partial"), format="png", dpi=110)
+        Path(path.with_suffix(".png.partial")).replace(path)
+        plt.close(fig)
+        written.append(name)
+
+    pairs = {"nominal_pd": (("nominal", "pd"), ("nominal", "pd-fnn")),
+             "nominal_pid": (("nominal", "pid"), ("nominal", "pid-fnn")),
+             "noisy_pid": (("noisy", "pid"), ("noisy", "pid-fnn")),
+             "damping-steps_pid": (("damping-steps", "pid"), ("damping-steps", "pid-fnn"))}
+    for name, (a, b) in pairs.items():
+        ra, rb = results[a], results[b]
+        t = ra.array("time")
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        axes[0].plot(t, ra.array("reference"), "k--", lw=1, label="reference")
+        axes[0].plot(t, ra.array("omega"), label=a[1].upper())
+        axes[0].plot(t, rb.array("omega"), label=b[1].upper().replace("-FNN", " + FNN"))
+        axes[0].set_ylabel("omega [rad/s]")
+        axes[0].legend()
+        axes[1].plot(t, ra.array("reference") - ra.array("omega"), label=a[1].upper())
+        axes[1].plot(t, rb.array("reference") - rb.array("omega"), label=b[1].upper().replace("-FNN", " + FNN"))
+        axes[1].set_ylabel("error [rad/s]")
+        axes[1].set_xlabel("time [s]")
+        axes[1].legend()
+        fig.suptitle(f"{a[0]}: velocity response and error (true omega)")
+        save(fig, f"{name}_response.png")
+        if name != "nominal_pd":
+            fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
+            for ax, (t0, t1) in zip(axes, ((0, 3), (5, 8), (10, 13))):
+                window = (t >= t0) & (t <= t1)
+                ax.plot(t[window], ra.array("reference")[window], "k--", lw=1)
+                ax.plot(t[window], ra.array("omega")[window], label=a[1].upper())
+                ax.plot(t[window], rb.array("omega")[window], label=b[1].upper().replace("-FNN", " + FNN"))
+                ax.set_title(f"{t0}-{t1} s")
+                ax.set_xlabel("time [s]")
+            axes[0].set_ylabel("omega [rad/s]")
+            axes[0].legend()
+            save(fig, f"{name}_zoom.png")
+    rp, rf = results[("damping-steps", "pid")], results[("damping-steps", "pid-fnn")]
+    t = rp.array("time")
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    ax.plot(t, rp.array("tau_c"), label="tau_c, PID alone")
+    ax.plot(t, rf.array("tau_c"), label="tau_c, PID in PID + FNN")
+    ax.plot(t, -rf.array("tau_n"), label="-tau_n, FNN")
+    ax.set_ylim(-1, 3)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("torque [N.m]")
+    ax.legend()
+    ax.set_title("damping-steps: control signals (clipped to [-1, 3] N.m)")
+    save(fig, "damping-steps_control.png")
+    return written
+
+
+def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr) -> dict:
+    """Run the paper's eight runs into out_dir; write metrics.csv, figures and report.md."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    progress = _Progress(len(PAPER_RUNS), stream)
+    results, metrics, takeover = {}, {}, {}
+    for scenario_name, kind in PAPER_RUNS:
+        progress.start(f"{scenario_name} {kind}")
+        scenario = load_scenario(scenario_name)
+        result = run(scenario, kind, fmu_path, mode, progress=progress)
+        write_run(out / f"{scenario_name}_{kind}.csv", result, fmu_path)
+        if not result.complete:
+            raise RuntimeError(f"{scenario_name} with {kind}: {result.message}")
+        results[(scenario_name, kind)] = result
+        metrics[(scenario_name, kind)] = run_metrics(result.array("time"), result.array("reference"),
+                                                     result.array("omega"))
+        takeover[(scenario_name, kind)] = _takeover_ratios(result) if kind.endswith("fnn") else []
+    columns = ("scenario", "controller", "segment", "t_start", "t_end", "reference") + METRIC_NAMES
+    rows = [(s, k, i + 1, m["t_start"], m["t_end"], m["reference"], *(m[n] for n in METRIC_NAMES))
+            for (s, k), ms in metrics.items() for i, m in enumerate(ms)]
+    atomic_write(out / "metrics.csv", csv_bytes(columns, [tuple(map(str, r[:3])) + r[3:] for r in rows])
+                 .replace(b"'", b""))
+    figures = _figures(out, results)
+    nominal = load_scenario("nominal")
+    k_p = nominal.controller_config("pd").k_p
+    claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p)
+    atomic_write(out / "report.md", _report(claims, metrics, figures, results, mode).encode())
+    return {"claims": claims, "metrics": metrics, "results": results}
+
+
+def _report(claims, metrics, figures, results, mode) -> str:
+    any_result = next(iter(results.values()))
+    settings = {k: any_result.controller_settings[k] for k in ("k_p", "k_d", "pi_proportional", "pi_integral",
+                                                               "learning_rate", "delta", "derivative_time_constant")}
+    lines = ["# Reproduction of Kayacan et al. (2013), Section IV", "",
+             f"Eight co-simulation runs of `SphericalRobot.fmu` ({mode.upper()}), 1 ms sampling, 15 s each. "
+             "One controller configuration for every scenario: " + ", ".join(f"{k} = {v:g}" for k, v in settings.items())
+             + ". Metrics on the true omega, per reference segment (0-5, 5-10, 10-15 s); 2 % settling band of each "
+             "segment's step; see `metrics.csv` and the runs' CSVs beside this report.", "",
+             "## The paper's claims beside our numbers", "",
+             "| claim | measured | reproduced |", "| --- | --- | --- |"]
+    for c in claims:
+        lines.append(f"| {c['claim']} | {c['measured']} | {'yes' if c['reproduced'] else '**no**'} |")
+    failed = [c for c in claims if not c["reproduced"]]
+    lines += ["", f"{len(claims) - len(failed)} of {len(claims)} claims reproduced."]
+    if failed:
+        lines += ["", "Not reproduced: " + "; ".join(c["claim"] for c in failed) + ". The numbers above are what the "
+                  "honest implementation gives; nothing was tuned per case."]
+    lines += ["", "## Metrics", "", "| scenario | controller | segment | steady-state error [rad/s] | rise [s] | "
+              "overshoot [%] | 2 % settling [s] | IAE [rad] |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for (s, k), ms in metrics.items():
+        for i, m in enumerate(ms):
+            lines.append(f"| {s} | {k} | {i + 1} | {m['steady_state_error']:.5f} | {_fmt(m['rise_time'])} | "
+                         f"{m['overshoot']:.1f} | {_fmt(m['settling_time'])} | {m['iae']:.4f} |")
+    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
+    return "\n".join(lines)
