@@ -7,6 +7,7 @@ and the simulation path do not pay for CasADi or the plotting stack.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from importlib import metadata
 
@@ -164,6 +165,28 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from cosim.results import check_output_path, csv_bytes, atomic_write
+    from cosim.scenario import load_scenario
+    from cosim.studies import STUDY_COLUMNS, learning_rate_study
+
+    out = check_output_path(args.out) if args.out else None
+    try:
+        rates = [float(r) for r in args.rates.split(",")]
+    except ValueError:
+        raise UsageError(f"--rates: '{args.rates}' is not a comma-separated list of numbers") from None
+    if not all(math.isfinite(r) and r > 0 for r in rates):
+        raise UsageError(f"--rates: '{args.rates}' has values that are not > 0")
+    rows = learning_rate_study(load_scenario(args.scenario), _resolve_fmu(args.fmu), rates)
+    print("| " + " | ".join(STUDY_COLUMNS) + " |")
+    print("|" + " --- |" * len(STUDY_COLUMNS))
+    for row in rows:
+        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
+    if out:
+        atomic_write(out, csv_bytes(STUDY_COLUMNS, [(r[0], r[1], *r[2:]) for r in rows]).replace(b"'", b""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spherebot",
@@ -207,6 +230,15 @@ def build_parser() -> argparse.ArgumentParser:
     repro.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
     repro.add_argument("--mode", choices=("me", "cs"), default="me", help="master mode (default me)")
     repro.set_defaults(handler=_cmd_reproduce)
+
+    study = sub.add_parser("study", help="parameter studies; 'learning-rate': the sensitivity behind the default")
+    study.add_argument("what", choices=("learning-rate",), help="the study to run")
+    study.add_argument("--scenario", default="nominal", metavar="NAME|FILE", help="scenario (default nominal)")
+    study.add_argument("--rates", default="0.1,0.3,1,3,10,30,100,200,500", metavar="A,B,...",
+                       help="learning rates to try [N.m/s]")
+    study.add_argument("--out", metavar="FILE.csv", help="also write the table as CSV")
+    study.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+    study.set_defaults(handler=_cmd_study)
     return parser
 
 
