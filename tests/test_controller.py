@@ -105,24 +105,31 @@ def test_smooth_sign():
     assert smooth_sign(-1e9, 0.05) == pytest.approx(-1.0)
 
 
+JUDGED: list[float] = []  # D_max of the cases the Theorem 1 test judged (see the next test)
+
+
 @settings(max_examples=25, deadline=None, derandomize=True)  # seeded: the same cases in CI as here
 @given(alpha=st.floats(0.5, 5.0), b_fraction=st.floats(0.0, 0.8), tau_mean=st.floats(-3, 3),
        tau_amp=st.floats(0.05, 2.0), input_amp=st.floats(0.0, 1.0), input_freq=st.floats(0.1, 3.0),
        seed=st.integers(0, 2**31))
 @example(alpha=0.5, b_fraction=0.5, tau_mean=2.0, tau_amp=1.0, input_amp=0.0, input_freq=1.0, seed=0)  # t_h > 13 s
+@example(alpha=1.0, b_fraction=0.125, tau_mean=0.0, tau_amp=1.0, input_amp=0.5, input_freq=1.5, seed=1321850)
 def test_theorem1_learning_error_reaches_the_sliding_band_in_finite_time(
         alpha, b_fraction, tau_mean, tau_amp, input_amp, input_freq, seed):
     """Theorem 1: with |tau_dot| <= B < alpha, tau_c = tau_n + tau reaches a small band in bounded time.
 
-    The proof gives tau_n' = sum f' W = -alpha sgn(tau_c) (the membership laws making
-    sum f W' vanish), so V = tau_c^2/2 has V' = tau_c(-alpha sgn(tau_c) + tau_dot). With the
-    paper's smoothed sgn(tau_c) = tau_c/(|tau_c| + delta),
-        d|tau_c|/dt <= -alpha |tau_c|/(|tau_c| + delta) + B.
-    Pick eta = delta (alpha + B)/(alpha - B): wherever |tau_c| >= eta the right side is at
-    most -(alpha - B)/2, so |tau_c| falls below eta no later than
-        t_h = 2 (|tau_c(0)| - eta)/(alpha - B),
-    and would then stay below it (see the next test for what the discrete laws do). (With the exact sgn, eta -> 0: sliding on tau_c = 0.) The test
-    allows 10 % and one sampling period on t_h for the Euler discretization at 1 ms.
+    tau_n' = sum f' W + sum f W'. The f-law makes the first sum exactly -alpha sgn(tau_c).
+    The proof has the membership laws cancel the second (D = sum f W' = 0); with the width
+    law as printed (s_A's_A summed over the sets) they do not quite, so the test measures
+    D(t) along the run and carries its bound D_max into the argument. With V = tau_c^2/2,
+        d|tau_c|/dt <= -alpha |tau_c|/(|tau_c| + delta) + B + D_max,
+    using the paper's smoothed sgn(tau_c) = tau_c/(|tau_c| + delta). Let B' = B + D_max < alpha
+    and eta = delta (alpha + B')/(alpha - B'): wherever |tau_c| >= eta the right side is at most
+    -(alpha - B')/2, so |tau_c| falls below eta no later than
+        t_h = 2 (|tau_c(0)| - eta)/(alpha - B').
+    (With the exact sgn and D = 0, eta -> 0: sliding on tau_c = 0.) The test allows 10 % and
+    one sampling period on t_h for the Euler discretization at 1 ms. Cases where D_max eats
+    the margin (B' >= alpha) are outside the theorem's condition and are not judged.
     """
     rng = np.random.default_rng(seed)
     dt, delta = 1e-3, 0.05
@@ -131,24 +138,50 @@ def test_theorem1_learning_error_reaches_the_sliding_band_in_finite_time(
     fnn = FuzzyNeuralNetwork(sorted(rng.uniform(-1, 1, 3)), rng.uniform(0.3, 2, 3), sorted(rng.uniform(-2, 2, 3)),
                              rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3)
     fnn.consequents = list(rng.uniform(-1, 1, 9))
-    eta = delta * (alpha + B) / (alpha - B)
-    history, t_h, k = [], None, 0
-    while t_h is None or k * dt <= 1.1 * t_h + 0.5:  # simulate past the bound, however long it is
-        t = k * dt
-        x1 = input_amp * math.sin(input_freq * t)
-        x1d = input_amp * input_freq * math.cos(input_freq * t)
-        x2d = -input_amp * input_freq**2 * math.sin(input_freq * t)
-        tau = tau_mean + tau_amp * math.sin(freq * t)
-        tau_c = fnn.output(x1, x1d) + tau
-        if t_h is None:
-            t_h = max(0.0, 2 * (abs(tau_c) - eta) / (alpha - B))
-        fnn.adapt(x1, x1d, x1d, x2d, tau_c, dt)
-        history.append(abs(tau_c))
-        k += 1
-    history = np.array(history)
+
+    def simulate(seconds):
+        history, disturbance, previous = [], 0.0, None
+        for k in range(int(round(seconds / dt))):
+            t = k * dt
+            x1 = input_amp * math.sin(input_freq * t)
+            x1d = input_amp * input_freq * math.cos(input_freq * t)
+            x2d = -input_amp * input_freq**2 * math.sin(input_freq * t)
+            tau_n = fnn.output(x1, x1d)
+            tau_c = tau_n + tau_mean + tau_amp * math.sin(freq * t)
+            if previous is not None:  # D = tau_n' - sum f' W, and sum f' W = -alpha sgn(tau_c) by the f-law
+                disturbance = max(disturbance, abs((tau_n - previous[0]) / dt + alpha * smooth_sign(previous[1], delta)))
+            previous = (tau_n, tau_c)
+            fnn.adapt(x1, x1d, x1d, x2d, tau_c, dt)
+            history.append(abs(tau_c))
+        return np.array(history), disturbance
+
+    snapshot = fnn.parameters()
+    history, d_max = simulate(12.0)
+    b_eff = B + d_max
+    if b_eff >= alpha:
+        return  # the disturbance left by the width law exceeds the margin: not the theorem's case
+    eta = delta * (alpha + b_eff) / (alpha - b_eff)
+    t_h = max(0.0, 2 * (history[0] - eta) / (alpha - b_eff))
+    if 1.1 * t_h + 0.5 > 12.0:  # run again from the start, long enough for the bound
+        fnn.reset()
+        fnn.consequents = snapshot["f"]
+        history, d_max = simulate(1.1 * t_h + 0.5)
+        b_eff = B + d_max
+        if b_eff >= alpha:
+            return
+        eta = delta * (alpha + b_eff) / (alpha - b_eff)
+        t_h = max(0.0, 2 * (history[0] - eta) / (alpha - b_eff))
+    JUDGED.append(d_max)
     reached = int(np.argmax(history < eta))
     assert history[reached] < eta, f"|tau_c| never fell below eta = {eta:.4g}"
-    assert reached * dt <= 1.1 * t_h + dt, f"reached eta at {reached * dt:.3f} s, bound {t_h:.3f} s"
+    assert reached * dt <= 1.1 * t_h + dt, f"reached eta at {reached * dt:.3f} s, bound {t_h:.3f} s (D_max {d_max:.3g})"
+
+
+def test_theorem1_test_judged_most_cases():
+    """Not vacuous: most generated cases fall within the theorem's condition and are judged."""
+    if not JUDGED:
+        test_theorem1_learning_error_reaches_the_sliding_band_in_finite_time()
+    assert len(JUDGED) >= 15
 
 
 def test_pid_response_to_an_error_ramp_equals_its_closed_form():
