@@ -134,7 +134,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     fmu_path = _resolve_fmu(args.fmu)
     stop = _StopFlag().install()
     try:
-        result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps,
+        result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps, solver=args.solver,
                      log_parameters=args.log_parameters, stop_requested=stop)
     finally:
         stop.restore()
@@ -222,6 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--mode", choices=("me", "cs"), default="me",
                           help="me: the master integrates (RK4); cs: the FMU's doStep (default me)")
     simulate.add_argument("--substeps", type=int, default=1, metavar="N", help="RK4 steps per sampling period (me)")
+    simulate.add_argument("--solver", choices=("rk4", "cvode"), default="rk4",
+                          help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
     simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
     simulate.set_defaults(handler=_cmd_simulate)
 

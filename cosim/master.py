@@ -85,7 +85,7 @@ def _parameter_columns(fnn) -> tuple[str, ...]:
     return tuple(names)
 
 
-def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: int = 1,
+def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: int = 1, solver: str = "rk4",
         log_parameters: bool = False, progress=None, stop_requested=lambda: False) -> RunResult:
     """Run one scenario with one controller kind against the FMU.
 
@@ -98,6 +98,8 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     mode : {"me", "cs"}
     substeps : int, optional
         RK4 steps per sampling period in ME.
+    solver : {"rk4", "cvode"}, optional
+        The master's integrator in ME.
     log_parameters : bool, optional
         Add the FNN's parameters as columns.
     progress : callable, optional
@@ -129,7 +131,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
 
     start_values = dict(scenario.plant)
     start_values.update(scenario.initial)
-    with PlantFMU(fmu_path, mode, substeps=substeps) as plant:
+    with PlantFMU(fmu_path, mode, substeps=substeps, solver=solver) as plant:
         result.fmu_guid = plant.guid
         plant.initialize(start_values)
         try:

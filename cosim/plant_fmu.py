@@ -60,15 +60,24 @@ class PlantFMU:
         step); cs: the FMU's own solver, by fmi2DoStep.
     substeps : int, optional
         RK4 steps per communication step in ME (default 1).
+    solver : {"rk4", "cvode"}, optional
+        ME only: the master's fixed-step RK4 (default), or FMPy's CVode (BDF, error
+        controlled, restarted at every sampling instant because the held input jumps there).
+    relative_tolerance : float, optional
+        CVode's relative tolerance (default 1e-10).
     """
 
-    def __init__(self, path, mode: str = "me", substeps: int = 1):
+    def __init__(self, path, mode: str = "me", substeps: int = 1, solver: str = "rk4",
+                 relative_tolerance: float = 1e-10):
         from fmpy import extract
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
         self.path = Path(path)
         self.mode = mode
         self.substeps = int(substeps)
+        self.solver = solver
+        self.relative_tolerance = relative_tolerance
+        self._cvode = None
         md = _read_model_description(self.path)
         names = {v.name for v in md.modelVariables}
         missing = [n for n in REQUIRED_VARIABLES if n not in names]
@@ -152,6 +161,23 @@ class PlantFMU:
         if self.mode == "me":
             self._new_discrete_states()
             self._fmpy("fmi2EnterContinuousTimeMode", self.fmu.enterContinuousTimeMode)
+            if self.solver == "cvode":
+                self._start_cvode(start_time)
+
+    def _start_cvode(self, start_time):
+        from fmpy.sundials import CVodeSolver
+
+        class _HeldInput:  # the master sets tau itself; CVode must not touch it
+            @staticmethod
+            def apply(t, **kwargs):
+                return None
+
+        fmu = self.fmu
+        self._cvode = CVodeSolver(nx=len(STATES), nz=0, get_x=fmu.getContinuousStates,
+                                  set_x=fmu.setContinuousStates, get_dx=fmu.getDerivatives,
+                                  get_z=fmu.getEventIndicators, get_nominals=fmu.getNominalsOfContinuousStates,
+                                  set_time=fmu.setTime, input=_HeldInput(), startTime=start_time,
+                                  relativeTolerance=self.relative_tolerance, maxNumSteps=100000)
 
     def _new_discrete_states(self):
         from fmpy.fmi2 import fmi2EventInfo
@@ -187,6 +213,18 @@ class PlantFMU:
         if self.mode == "cs":
             self._check("fmi2DoStep", self._f["fmi2DoStep"](self._c, self.time, h, 1))
             self.time += h
+            return
+        if self._cvode is not None:
+            self._cvode.reset(self.time)  # the held input (or zeta) may have jumped here
+            try:
+                self._cvode.step(self.time, self.time + h)
+            except RuntimeError as exc:
+                raise FMIStatusError(f"CVode ({exc})", 3, self.time) from None
+            self.time += h
+            self._check("fmi2SetTime", self._f["fmi2SetTime"](self._c, self.time))
+            enter, terminate = self._flags
+            self._check("fmi2CompletedIntegratorStep",
+                        self._f["fmi2CompletedIntegratorStep"](self._c, 1, ctypes.byref(enter), ctypes.byref(terminate)))
             return
         f, c, n = self._f, self._c, len(STATES)
         x, xt, (k1, k2, k3, k4) = self._x, self._xt, self._k

@@ -165,3 +165,10 @@ def test_sigint_writes_the_rows_so_far(fmu_path, tmp_path):
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["interrupted"] and not meta["complete"] and meta["rows"] == len(frame)
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".partial")]
+
+
+def test_cvode_in_model_exchange_agrees_with_rk4(fmu_path):
+    scenario = load_scenario("damping-steps")
+    cvode = run(scenario, "pid-fnn", fmu_path, "me", solver="cvode")
+    rk4 = run(scenario, "pid-fnn", fmu_path, "me", substeps=4)
+    assert cvode.complete and np.max(np.abs(cvode.array("omega") - rk4.array("omega"))) <= 1e-6
