@@ -34,7 +34,10 @@ def smooth_sign(tau_c: float, delta: float) -> float:
 
 def normalized_memberships(x: float, centres: list[float], widths: list[float]) -> list[float]:
     """mu_i(x) / sum_k mu_k(x) for Gaussian sets mu_i = exp(-((x - c_i)/sigma_i)^2), computed stably."""
-    exponents = [d * d for d in ((x - c) / s for c, s in zip(centres, widths))]  # d*d gives inf, ** raises
+    exponents = []
+    for c, s in zip(centres, widths):
+        d = (x - c) / s
+        exponents.append(d * d)  # d*d gives inf where ** would raise
     lowest = min(exponents)
     if lowest == math.inf:
         # So far from every centre that the squares overflow: rank the sets in log space.
@@ -42,8 +45,11 @@ def normalized_memberships(x: float, centres: list[float], widths: list[float]) 
         lowest_log = min(logs)
         exponents = [math.inf if v > lowest_log else 0.0 for v in logs]
         lowest = 0.0
-    weights = [math.exp(lowest - e) for e in exponents]
-    total = sum(weights)  # >= 1: the nearest set contributes exp(0)
+    exp = math.exp
+    weights = [exp(lowest - e) for e in exponents]
+    total = 0.0  # >= 1: the nearest set contributes exp(0)
+    for w in weights:
+        total += w
     return [w / total for w in weights]
 
 
@@ -107,8 +113,15 @@ class FuzzyNeuralNetwork:
         """tau_n = sum_ij W_ij f_ij; remembers the normalized memberships for `adapt`."""
         bar_a = self._bar_a = normalized_memberships(x1, self.centres_a, self.widths_a)
         bar_b = self._bar_b = normalized_memberships(x2, self.centres_b, self.widths_b)
-        f, n_b = self.consequents, self.n_b
-        return sum(a * sum(b * f[i * n_b + j] for j, b in enumerate(bar_b)) for i, a in enumerate(bar_a))
+        f = self.consequents
+        total, index = 0.0, 0
+        for a in bar_a:
+            inner = 0.0
+            for b in bar_b:
+                inner += b * f[index]
+                index += 1
+            total += a * inner
+        return total
 
     def firing_strengths(self) -> list[float]:
         """Normalized W_ij (index i * J + j) of the last `output` call."""
@@ -122,25 +135,36 @@ class FuzzyNeuralNetwork:
         (the same for B with x2), and f_ij' = -W_ij / (W'W) alpha sgn(tau_c), with the
         W of the last `output` call.
         """
-        gain = self.learning_rate * smooth_sign(tau_c, self.delta)
+        gain = self.learning_rate * (tau_c / (abs(tau_c) + self.delta))  # alpha sgn(tau_c), smoothed
         bar_a, bar_b = self._bar_a, self._bar_b
-        sum_sq = sum(a * a for a in bar_a) * sum(b * b for b in bar_b)  # W'W >= 1/(I J)
-        step_f = dt * gain / sum_sq
-        f, n_b = self.consequents, self.n_b
-        for i, a in enumerate(bar_a):
-            for j, b in enumerate(bar_b):
-                f[i * n_b + j] -= step_f * a * b
+        sum_a = sum_b = 0.0
+        for a in bar_a:
+            sum_a += a * a
+        for b in bar_b:
+            sum_b += b * b
+        step_f = dt * gain / (sum_a * sum_b)  # W'W = (sum a^2)(sum b^2) >= 1/(I J)
+        f = self.consequents
+        index = 0
+        for a in bar_a:
+            for b in bar_b:
+                f[index] -= step_f * a * b
+                index += 1
         self._adapt_sets(self.centres_a, self.widths_a, x1, x1_dot, gain, dt)
         self._adapt_sets(self.centres_b, self.widths_b, x2, x2_dot, gain, dt)
 
     def _adapt_sets(self, centres, widths, x, x_dot, gain, dt):
         s = [x - c for c in centres]
-        s_sq = max(sum(v * v for v in s), self.sigma_floor**2)
+        s_sq = 0.0
+        for v in s:
+            s_sq += v * v
         floor = self.sigma_floor
-        for k, (s_k, sigma) in enumerate(zip(s, widths)):
+        if s_sq < floor * floor:
+            s_sq = floor * floor
+        for k in range(len(s)):
+            s_k, sigma = s[k], widths[k]
             centres[k] += dt * (x_dot + s_k * gain)
             sigma_new = sigma - dt * (sigma + sigma**3 / s_sq) * gain
-            widths[k] = min(max(sigma_new, floor), SIGMA_CEILING)
+            widths[k] = SIGMA_CEILING if sigma_new > SIGMA_CEILING else (floor if sigma_new < floor else sigma_new)
 
     def parameters(self) -> dict[str, list[float]]:
         """Copies of all tunable parameters, for logging."""

@@ -9,16 +9,14 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from importlib import metadata
 
 CHECK_TOLERANCE = 1e-12  # worst relative error accepted by `derive --check`
 
 
 def _version() -> str:
-    try:
-        return metadata.version("spherebot-cosim")
-    except metadata.PackageNotFoundError:  # running from a source tree without install
-        return "unknown"
+    from cosim import __version__
+
+    return __version__
 
 
 def _cmd_derive(args: argparse.Namespace) -> int:
@@ -187,6 +185,13 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from cosim.bench import run_benchmark
+
+    run_benchmark(_resolve_fmu(args.fmu), repeats=args.repeats)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="spherebot",
@@ -219,8 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--controller", required=True, metavar="KIND", help="pd, pd-fnn, pid or pid-fnn")
     simulate.add_argument("--out", required=True, metavar="FILE.csv", help="the CSV to write (sidecar: FILE.json)")
     simulate.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
-    simulate.add_argument("--mode", choices=("me", "cs"), default="me",
-                          help="me: the master integrates (RK4); cs: the FMU's doStep (default me)")
+    simulate.add_argument("--mode", choices=("me", "cs"), default="cs",
+                          help="cs: the FMU's doStep (default); me: the master integrates")
     simulate.add_argument("--substeps", type=int, default=1, metavar="N", help="RK4 steps per sampling period (me)")
     simulate.add_argument("--solver", choices=("rk4", "cvode"), default="rk4",
                           help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
@@ -230,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     repro = sub.add_parser("reproduce", help="the paper's eight runs, metrics, figures and report.md")
     repro.add_argument("--out", required=True, metavar="DIR", help="directory for the results (created if needed)")
     repro.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
-    repro.add_argument("--mode", choices=("me", "cs"), default="me", help="master mode (default me)")
+    repro.add_argument("--mode", choices=("me", "cs"), default="cs", help="master mode (default cs)")
     repro.set_defaults(handler=_cmd_reproduce)
 
     study = sub.add_parser("study", help="parameter studies; 'learning-rate': the sensitivity behind the default")
@@ -241,6 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--out", metavar="FILE.csv", help="also write the table as CSV")
     study.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     study.set_defaults(handler=_cmd_study)
+
+    bench = sub.add_parser("bench", help="measure where a paper run's time goes (table with ratios)")
+    bench.add_argument("--repeats", type=int, default=3, metavar="N", help="best of N for each row (default 3)")
+    bench.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+    bench.set_defaults(handler=_cmd_bench)
     return parser
 
 

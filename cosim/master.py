@@ -127,54 +127,68 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     rng = np.random.default_rng(scenario.seed)
     noise = (rng.standard_normal(n_steps + 1) * result.noise_std).tolist() if result.noise_std else None
     rows = result.rows
-    report_every = max(1, n_steps // 100)
+    report_every = max(1, min(n_steps // 100, 100))  # progress and interrupts: every <= 100 steps
 
     start_values = dict(scenario.plant)
     start_values.update(scenario.initial)
+    # The reference at every sampling instant, from the schedule once (not searched per step).
+    reference_at = [schedule_value(reference, k * h, reference[0][1]) for k in range(n_steps + 1)]
+    step_controller = controller.step
+    append = rows.append
+    isfinite = math.isfinite
     with PlantFMU(fmu_path, mode, substeps=substeps, solver=solver) as plant:
         result.fmu_guid = plant.guid
         plant.initialize(start_values)
+        exchange = plant.exchange
+        next_event = damping[0][0] if damping else math.inf
+        omega = plant.omega()
         try:
             for k in range(n_steps + 1):
                 t = k * h
-                while damping and damping[0][0] <= t + _EVENT_TOLERANCE:  # a change due now
-                    zeta = damping.pop(0)[1]
-                    plant.set_tunable("zeta", zeta)
-                omega = plant.omega()
+                if next_event <= t + _EVENT_TOLERANCE:  # damping changes due now
+                    while damping and damping[0][0] <= t + _EVENT_TOLERANCE:
+                        zeta = damping.pop(0)[1]
+                        plant.set_tunable("zeta", zeta)
+                    next_event = damping[0][0] if damping else math.inf
                 measured = omega + noise[k] if noise else omega
-                omega_d = schedule_value(reference, t, reference[0][1])
-                step = controller.step(omega_d, measured, h)
-                row = (t, omega_d, omega, measured, step.error, step.tau, step.tau_c, step.tau_n, zeta)
+                omega_d = reference_at[k]
+                tau, tau_c, tau_n, error, _ = step_controller(omega_d, measured, h)
                 if log_fnn:
                     p = fnn.parameters()
-                    row += tuple(p["c_a"] + p["sigma_a"] + p["c_b"] + p["sigma_b"] + p["f"])
-                rows.append(row)
-                if not (math.isfinite(omega) and abs(omega) <= OMEGA_BOUND and math.isfinite(step.tau)):
+                    append((t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta)
+                           + tuple(p["c_a"] + p["sigma_a"] + p["c_b"] + p["sigma_b"] + p["f"]))
+                else:
+                    append((t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta))
+                if not (isfinite(omega) and -OMEGA_BOUND <= omega <= OMEGA_BOUND and isfinite(tau)):
                     raise SimulationDiverged(
-                        f"the run diverged at t = {t:.6g} s (omega = {omega:.6g} rad/s, tau = {step.tau:.6g} N.m; "
+                        f"the run diverged at t = {t:.6g} s (omega = {omega:.6g} rad/s, tau = {tau:.6g} N.m; "
                         f"bound |omega| <= {OMEGA_BOUND:g} rad/s)")
                 if k == n_steps:
                     break
-                if stop_requested():
-                    result.interrupted = True
-                    result.message = f"interrupted at t = {t:.6g} s"
-                    break
-                plant.set_tau(step.tau)
+                if k % report_every == 0:
+                    if stop_requested():
+                        result.interrupted = True
+                        result.message = f"interrupted at t = {t:.6g} s"
+                        break
+                    if progress is not None:
+                        progress(k / n_steps)
                 t_next = (k + 1) * h
-                # A damping change strictly inside the step: advance to it, apply it, go on.
-                t_now = t
-                while damping and damping[0][0] < t_next - _EVENT_TOLERANCE:
-                    t_event, zeta = damping.pop(0)
-                    if t_event > t_now + _EVENT_TOLERANCE:
-                        plant.advance(t_event - t_now)
-                        t_now = t_event
-                    plant.set_tunable("zeta", zeta)
-                plant.advance(t_next - t_now)
+                if next_event < t_next - _EVENT_TOLERANCE:
+                    # A damping change strictly inside the step: advance to it, apply it, go on.
+                    plant.set_tau(tau)
+                    t_now = t
+                    while damping and damping[0][0] < t_next - _EVENT_TOLERANCE:
+                        t_event, zeta = damping.pop(0)
+                        if t_event > t_now + _EVENT_TOLERANCE:
+                            plant.advance(t_event - t_now)
+                            t_now = t_event
+                        plant.set_tunable("zeta", zeta)
+                    next_event = damping[0][0] if damping else math.inf
+                    plant.advance(t_next - t_now)
+                    omega = plant.omega()
+                else:
+                    omega = exchange(tau, t_next - t)  # not h: the step that lands on the grid exactly
                 plant.time = t_next  # no drift: the grid is k h exactly
-                if progress is not None and k % report_every == 0:
-                    progress(k / n_steps)
-            else:
-                pass
             result.complete = not result.interrupted
         except SimulationDiverged as exc:
             result.diverged = True

@@ -126,6 +126,8 @@ class PlantFMU:
             function.restype = ctypes.c_int
             self._f[name] = function
         self._c = self.fmu.component
+        self._set_real, self._get_real = self._f["fmi2SetReal"], self._f["fmi2GetReal"]
+        self._do_step = self._f.get("fmi2DoStep")
         self._vr_tau = (ctypes.c_uint * 1)(self.vr["tau"])
         self._vr_omega = (ctypes.c_uint * 1)(self.vr["omega"])
         self._one = (ctypes.c_double * 1)()
@@ -207,6 +209,26 @@ class PlantFMU:
             self._fmpy("fmi2EnterContinuousTimeMode", self.fmu.enterContinuousTimeMode)
         else:
             self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[name]], [value])
+
+    def exchange(self, tau: float, h: float) -> float:
+        """Set tau, advance by h with it held, and return omega there: the master's hot path."""
+        if self.mode != "cs" or self._cvode is not None:
+            self.set_tau(tau)
+            self.advance(h)
+            return self.omega()
+        c, one = self._c, self._one
+        one[0] = tau
+        status = self._set_real(c, self._vr_tau, 1, one)
+        if status:
+            raise FMIStatusError("fmi2SetReal", status, self.time)
+        status = self._do_step(c, self.time, h, 1)
+        if status:
+            raise FMIStatusError("fmi2DoStep", status, self.time)
+        self.time += h
+        status = self._get_real(c, self._vr_omega, 1, one)
+        if status:
+            raise FMIStatusError("fmi2GetReal", status, self.time)
+        return one[0]
 
     def advance(self, h: float) -> None:
         """Advance from self.time to self.time + h with the input held."""

@@ -7,7 +7,6 @@ import json
 import os
 import platform
 import tempfile
-from importlib import metadata
 from pathlib import Path
 
 from .errors import ConfigurationError
@@ -72,13 +71,15 @@ def file_sha256(path) -> str:
 
 
 def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for name in ("spherebot-cosim", "fmpy", "numpy", "casadi", "pandas"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+    """Versions of what the run used, read without importing anything new."""
+    import fmpy
+    import numpy
+
+    from cosim import __version__
+    from fmu.build import installed_version
+
+    return {"python": platform.python_version(), "spherebot-cosim": __version__, "fmpy": fmpy.__version__,
+            "numpy": numpy.__version__, "casadi (generated the FMU)": installed_version("casadi")}
 
 
 def sidecar(result, fmu_path) -> dict:

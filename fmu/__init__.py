@@ -1,9 +1,16 @@
 """FMI 2.0 export of the plant: `SphericalRobot.fmu`, Model Exchange and Co-Simulation.
 
 `build_fmu()` returns a current FMU from the cache, building it from CasADi-generated C
-when the model or the wrapper changed.
+when the model or the wrapper changed. The names below load `fmu.build` on first use, so
+that importing `fmu.variables` stays cheap.
 """
 
-from .build import FMU_FILENAME, BuildError, build_fmu, cache_directory, fmu_key
-
 __all__ = ["FMU_FILENAME", "BuildError", "build_fmu", "cache_directory", "fmu_key"]
+
+
+def __getattr__(name):
+    if name in __all__:
+        from . import build
+
+        return getattr(build, name)
+    raise AttributeError(f"module 'fmu' has no attribute {name!r}")

@@ -46,10 +46,25 @@ def _fmi_header_dir() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
-def _casadi_version() -> str:
+def installed_version(distribution: str) -> str:
+    """A distribution's version without importing it (nor importlib.metadata, 10 ms of start-up).
+
+    Reads the name of the package's *.dist-info folder beside it; falls back to importlib.metadata.
+    """
+    import importlib.util
+
+    spec = importlib.util.find_spec(distribution)
+    if spec is not None and spec.origin:
+        site = Path(spec.origin).resolve().parent.parent
+        for info in site.glob(f"{distribution}-*.dist-info"):
+            return info.name[len(distribution) + 1:-len(".dist-info")]
     from importlib import metadata
 
-    return metadata.version("casadi")  # without importing CasADi
+    return metadata.version(distribution)
+
+
+def _casadi_version() -> str:
+    return installed_version("casadi")
 
 
 def _inputs(flags: tuple[str, ...]) -> _Inputs:
@@ -131,9 +146,9 @@ def _build(target: Path, flags: tuple[str, ...], key: str) -> None:
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
-        from importlib import metadata
+        from cosim import __version__
 
-        tool = f"spherebot-cosim {metadata.version('spherebot-cosim')} (CasADi {_casadi_version()})"
+        tool = f"spherebot-cosim {__version__} (CasADi {_casadi_version()})"
         (root / "modelDescription.xml").write_bytes(
             model_description_xml(guid, dependency_sparsity(), tool, source_files))
         partial = target.with_name(target.name + f".{os.getpid()}.partial")

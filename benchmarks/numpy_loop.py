@@ -1,0 +1,76 @@
+"""The baseline a researcher would write in an afternoon: the paper's closed loop in plain NumPy.
+
+PID + FNN on the nominal scenario (15 s, 1 ms), the paper's printed M, C, G with
+np.linalg.solve, RK4 with the torque held, the FNN on NumPy arrays. Written the obvious
+way on purpose: it is the yardstick of `spherebot bench`, run as its own process.
+Usage: python benchmarks/numpy_loop.py [--out FILE.csv]
+"""
+
+import sys
+import time
+
+import numpy as np
+
+START = time.perf_counter()
+
+M_s, m_p, R, l, g, I_s, I_p, zeta = 3.0, 2.0, 0.2, 0.075, 9.81, 0.08, 2.0 * (0.2**2 + 0.1**2) / 12, 0.2
+h, T = 0.001, 15.0
+k_p, k_d, a_pi, b_pi, alpha, delta = 1.0, 0.05, 1.0, 2.0, 100.0, 0.05
+
+
+def f(x, tau):
+    theta, alpha_, th_d, al_d = x
+    phi = alpha_ - theta
+    M = np.array([[M_s * R**2 + m_p * R**2 + m_p * l**2 + I_s + I_p + 2 * m_p * R * l * np.cos(phi),
+                   -m_p * l**2 - I_p - m_p * R * l * np.cos(phi)],
+                  [-m_p * l**2 - I_p - m_p * R * l * np.cos(phi), m_p * l**2 + I_p]])
+    C = np.array([m_p * R * l * np.sin(phi) * (al_d - th_d) ** 2 + zeta * th_d, zeta * al_d])
+    G = np.array([-m_p * g * l * np.sin(phi), m_p * g * l * np.sin(phi)])
+    qdd = np.linalg.solve(M, np.array([tau, tau]) - C - G)
+    return np.array([th_d, al_d, qdd[0], qdd[1]])
+
+
+c_a, s_a = np.array([-1.0, 0.0, 1.0]), np.ones(3)
+c_b, s_b = np.array([-2.0, 0.0, 2.0]), np.full(3, 2.0)
+F = np.zeros((3, 3))
+x = np.zeros(4)
+e_prev = None
+ed_prev = None
+integral = 0.0
+rows = []
+for k in range(int(round(T / h)) + 1):
+    t = k * h
+    ref = 1.0 if t < 5.0 else (2.0 if t < 10.0 else 1.5)
+    omega = x[2]
+    e = ref - omega
+    ed = 0.0 if e_prev is None else (e - e_prev) / h
+    edd = 0.0 if ed_prev is None else (ed - ed_prev) / h
+    e_prev, ed_prev = e, ed
+    exponents = (((e - c_a) / s_a) ** 2)[:, None] + (((ed - c_b) / s_b) ** 2)[None, :]
+    W = np.exp(-(exponents - exponents.min()))  # shifted, or the derivative kick gives 0/0
+    W = W / np.sum(W)
+    tau_n = np.sum(W * F)
+    u = k_p * e + k_d * ed
+    integral += u * h
+    tau_c = a_pi * u + b_pi * integral
+    tau = tau_c - tau_n
+    rows.append((t, ref, omega, tau, tau_c, tau_n))
+    sgn = tau_c / (abs(tau_c) + delta)
+    sA, sB = e - c_a, ed - c_b
+    F = F - h * W / np.sum(W * W) * alpha * sgn
+    c_a = c_a + h * (ed + sA * alpha * sgn)
+    s_a = np.clip(s_a - h * (s_a + s_a**3 / max(sA @ sA, 1e-6)) * alpha * sgn, 1e-3, 1e6)
+    c_b = c_b + h * (edd + sB * alpha * sgn)
+    s_b = np.clip(s_b - h * (s_b + s_b**3 / max(sB @ sB, 1e-6)) * alpha * sgn, 1e-3, 1e6)
+    if k == int(round(T / h)):
+        break
+    k1 = f(x, tau)
+    k2 = f(x + h / 2 * k1, tau)
+    k3 = f(x + h / 2 * k2, tau)
+    k4 = f(x + h * k3, tau)
+    x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+if "--out" in sys.argv:
+    np.savetxt(sys.argv[sys.argv.index("--out") + 1], np.array(rows), delimiter=",",
+               header="time,reference,omega,tau,tau_c,tau_n", comments="")
+print(f"numpy loop: {len(rows)} steps, {time.perf_counter() - START:.3f} s in the loop")
