@@ -5,8 +5,9 @@ Rows, all on the nominal scenario with PID + FNN (15,001 sampling instants):
 FMU's doStep), (c) the controller step alone, (d) an in-process loop over the CasADi
 ODE Function (no FMU), (e) a compiled lower bound: plant and controller generated to C
 by CasADi and looped in C, (f) the plain NumPy loop of benchmarks/numpy_loop.py; then
-whole processes: `spherebot simulate` and the NumPy script, and the start-up of
-`spherebot simulate` (a one-step scenario).
+(g) a batch of 64 runs stepped in lockstep, per run; then whole processes:
+`spherebot simulate` and the NumPy script, and the start-up of `spherebot simulate` (a
+one-step scenario).
 """
 
 from __future__ import annotations
@@ -229,6 +230,14 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     rows["(e) compiled lower bound (CasADi C, looped in C)"] = best[0] / steps
+    import dataclasses
+
+    from cosim.batch import run_batch
+
+    batch_size = 64
+    batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
+    t, _ = _best(lambda: run_batch(batch, "pid-fnn", fmu_path), repeats)
+    rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"] = t / steps / batch_size
     numpy_process = _process([sys.executable, str(NUMPY_LOOP)], repeats)
     numpy_loop_time = float(subprocess.run([sys.executable, str(NUMPY_LOOP)], capture_output=True, text=True,
                                            check=True).stdout.split(",")[-1].split()[0])
@@ -261,11 +270,14 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     print(f"| `python benchmarks/numpy_loop.py` | {numpy_process:.3f} | 1 |", file=stream)
     print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)
+    single = rows["(b) CS master, fmi2DoStep"]
+    batched = rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"]
     print("", file=stream)
+    print(f"batch throughput: {single / batched:.2f} x the single-run throughput on one core", file=stream)
     print(f"master + controller overhead in the faster master: {overhead * 1e6:.2f} us per step "
           f"(faster master minus the compiled closed loop)", file=stream)
     print(f"final omega: ME {me.rows[-1][2]:.12f}, CS {cs.rows[-1][2]:.12f}, CasADi loop {casadi_omega:.12f}, "
           f"compiled {best[1]:.12f} rad/s", file=stream)
-    return {"per_step": rows, "simulate_process": simulate_process, "numpy_process": numpy_process,
+    return {"per_step": rows, "batch_speedup": single / batched, "simulate_process": simulate_process, "numpy_process": numpy_process,
             "startup": startup, "overhead": overhead, "final_omega": (me.rows[-1][2], cs.rows[-1][2], casadi_omega,
                                                                       best[1])}

@@ -29,13 +29,18 @@ _EVENT_TOLERANCE = 1e-12  # s
 
 @dataclass
 class RunResult:
-    """The rows of one run and what is known about it."""
+    """The rows of one run and what is known about it.
+
+    A single run fills `rows` (tuples in `columns` order) as it goes; a batch run stores
+    `data` (one array per column) and `rows` is built from it on first use.
+    """
 
     scenario: Scenario
     kind: str
     mode: str
     columns: tuple[str, ...]
-    rows: list = field(default_factory=list)
+    _rows: list | None = field(default_factory=list, repr=False)
+    data: dict | None = field(default=None, repr=False)
     complete: bool = False
     diverged: bool = False
     interrupted: bool = False
@@ -47,7 +52,15 @@ class RunResult:
     controller_settings: dict = field(default_factory=dict)
     noise_std: float = 0.0
 
+    @property
+    def rows(self) -> list:
+        if self._rows is None:
+            self._rows = list(zip(*(self.data[name].tolist() for name in self.columns)))
+        return self._rows
+
     def array(self, name: str) -> np.ndarray:
+        if self.data is not None:
+            return np.asarray(self.data[name])
         index = self.columns.index(name)
         return np.array([row[index] for row in self.rows])
 

@@ -57,7 +57,8 @@ typedef struct {
     Snapshot s;
     double dx[NX];
     double y[NY];
-    int dirty; /* dx, y out of date */
+    int dirty_dx; /* dx out of date */
+    int dirty_y;  /* y out of date */
     fmi2Type type;
     char *name;
     fmi2CallbackFunctions cb;
@@ -149,8 +150,7 @@ static int all_finite(const double *v, size_t n) {
     return 1;
 }
 
-/* Derivatives at (x, u) into dx; fmi2Discard with a message when non-physical or non-finite. */
-static fmi2Status derivatives_at(Instance *inst, const char *function, const double *x, const double *u, double *dx) {
+static fmi2Status check_validity(Instance *inst, const char *function, const double *x) {
     double validity = 0.0;
     inst->arg[0] = x;
     inst->arg[1] = inst->s.p;
@@ -160,6 +160,11 @@ static fmi2Status derivatives_at(Instance *inst, const char *function, const dou
                     validity);
         return fmi2Discard;
     }
+    return fmi2OK;
+}
+
+/* Derivatives at (x, u) into dx; fmi2Discard with a message when non-finite. */
+static fmi2Status derivatives_at(Instance *inst, const char *function, const double *x, const double *u, double *dx) {
     if (call_model(inst, model_ode, x, u, dx) != 0 || !all_finite(dx, NX)) {
         LOG_DISCARD(inst, "%s: derivatives are not finite at t = %g", function, inst->s.time);
         return fmi2Discard;
@@ -167,16 +172,25 @@ static fmi2Status derivatives_at(Instance *inst, const char *function, const dou
     return fmi2OK;
 }
 
-static fmi2Status update(Instance *inst, const char *function) {
+static void mark_dirty(Instance *inst) { inst->dirty_dx = inst->dirty_y = 1; }
+
+/* Bring dx (and, with outputs, y) up to date with the current state, inputs and parameters. */
+static fmi2Status update(Instance *inst, const char *function, int outputs) {
     fmi2Status status;
-    if (!inst->dirty) return fmi2OK;
-    status = derivatives_at(inst, function, inst->s.x, inst->s.u, inst->dx);
-    if (status != fmi2OK) return status;
-    if (call_model(inst, model_outputs, inst->s.x, inst->s.u, inst->y) != 0 || !all_finite(inst->y, NY)) {
-        LOG_DISCARD(inst, "%s: outputs are not finite at t = %g", function, inst->s.time);
-        return fmi2Discard;
+    if (inst->dirty_dx && inst->dirty_y) { /* the state changed: is it physical? */
+        if ((status = check_validity(inst, function, inst->s.x)) != fmi2OK) return status;
     }
-    inst->dirty = 0;
+    if (inst->dirty_dx && !outputs) {
+        if ((status = derivatives_at(inst, function, inst->s.x, inst->s.u, inst->dx)) != fmi2OK) return status;
+        inst->dirty_dx = 0;
+    }
+    if (inst->dirty_y && outputs) {
+        if (call_model(inst, model_outputs, inst->s.x, inst->s.u, inst->y) != 0 || !all_finite(inst->y, NY)) {
+            LOG_DISCARD(inst, "%s: outputs are not finite at t = %g", function, inst->s.time);
+            return fmi2Discard;
+        }
+        inst->dirty_y = 0;
+    }
     return fmi2OK;
 }
 
@@ -185,7 +199,7 @@ static void set_start_values(Instance *inst) {
     memcpy(inst->s.u, START_U, sizeof inst->s.u);
     memcpy(inst->s.p, START_P, sizeof inst->s.p);
     inst->s.time = 0.0;
-    inst->dirty = 1;
+    mark_dirty(inst);
 }
 
 /* ---- inquiry, instantiation, setup ---- */
@@ -285,8 +299,9 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     fmi2Status status;
     ENTER("fmi2ExitInitializationMode", S_INIT)
-    inst->dirty = 1;
-    status = update(inst, "fmi2ExitInitializationMode");
+    mark_dirty(inst);
+    status = update(inst, "fmi2ExitInitializationMode", 0);
+    if (status == fmi2OK) status = update(inst, "fmi2ExitInitializationMode", 1);
     if (status != fmi2OK) {
         LOG_ERROR(inst, "fmi2ExitInitializationMode: the initial state is not valid");
         return fmi2Error;
@@ -333,7 +348,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     for (i = 0; i < nvr; i++) {
         const int kind = VAR_KIND[vr[i]], index = VAR_INDEX[vr[i]];
         if (kind == KIND_DERIVATIVE || kind == KIND_OUTPUT) {
-            status = update(inst, "fmi2GetReal");
+            status = update(inst, "fmi2GetReal", kind == KIND_OUTPUT);
             if (status != fmi2OK) return status;
         }
         switch (kind) {
@@ -391,7 +406,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         default: inst->s.p[index] = value[i]; break;
         }
     }
-    if (nvr) inst->dirty = 1;
+    if (nvr) mark_dirty(inst);
     return fmi2OK;
 }
 
@@ -452,7 +467,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
         return fmi2Error;
     }
     inst->s = *s;
-    inst->dirty = 1;
+    mark_dirty(inst);
     return fmi2OK;
 }
 
@@ -548,7 +563,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
             return fmi2Error;
         }
     }
-    if (update(inst, "fmi2GetDirectionalDerivative") != fmi2OK) return fmi2Discard;
+    if (update(inst, "fmi2GetDirectionalDerivative", 0) != fmi2OK) return fmi2Discard;
     if (call_model(inst, model_jacobian, inst->s.x, inst->s.u, inst->jac) != 0 ||
         !all_finite(inst->jac, JAC_ROWS * JAC_COLS)) {
         LOG_DISCARD(inst, "fmi2GetDirectionalDerivative: the Jacobian is not finite");
@@ -624,7 +639,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
         return fmi2Error;
     }
     memcpy(inst->s.x, x, sizeof inst->s.x);
-    inst->dirty = 1;
+    mark_dirty(inst);
     return fmi2OK;
 }
 
@@ -633,7 +648,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     ENTER_ME("fmi2GetDerivatives", S_INIT | S_EVENT | S_CONTINUOUS | S_TERMINATED | S_ERROR)
     REQUIRE_NOT_NULL("fmi2GetDerivatives", derivatives)
     REQUIRE_SIZE("fmi2GetDerivatives", nx, NX)
-    status = update(inst, "fmi2GetDerivatives");
+    status = update(inst, "fmi2GetDerivatives", 0);
     if (status != fmi2OK) return status;
     memcpy(derivatives, inst->dx, sizeof inst->dx);
     return fmi2OK;
@@ -669,6 +684,8 @@ static fmi2Status rk4_step(Instance *inst, double h, double *x) {
     double k1[NX], k2[NX], k3[NX], k4[NX], xt[NX];
     int i;
     fmi2Status status;
+    /* Physical at the step's start; the stages' states are checked for finite derivatives. */
+    if ((status = check_validity(inst, "fmi2DoStep", x)) != fmi2OK) return status;
     if ((status = derivatives_at(inst, "fmi2DoStep", x, inst->s.u, k1)) != fmi2OK) return status;
     for (i = 0; i < NX; i++) xt[i] = x[i] + 0.5 * h * k1[i];
     if ((status = derivatives_at(inst, "fmi2DoStep", xt, inst->s.u, k2)) != fmi2OK) return status;
@@ -719,8 +736,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     memcpy(inst->s.x, x, sizeof x);
     inst->s.time = currentCommunicationPoint + communicationStepSize;
-    inst->dirty = 1;
-    return update(inst, "fmi2DoStep");
+    mark_dirty(inst); /* derivatives and outputs follow on demand */
+    return fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {

@@ -1,0 +1,140 @@
+"""The controller vectorized over N independent runs, for lockstep batches.
+
+Same equations, same order of operations as `Controller` (so each run's numbers equal a
+single run's), with every state a NumPy array whose first axis is the run. Per step it
+costs a few dozen NumPy calls whatever N is, so at N of a few dozen the per-run cost is a
+fraction of the scalar controller's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import ControllerConfig
+from .fnn import SIGMA_CEILING, FuzzyNeuralNetwork
+
+__all__ = ["BatchController"]
+
+
+def _normalized(x, centres, widths):
+    """Row-wise normalized Gaussian memberships, exponents shifted by their minimum (see fnn.py)."""
+    d = (x[:, None] - centres) / widths
+    exponents = d * d
+    lowest = exponents.min(axis=1, keepdims=True)
+    weights = np.exp(lowest - exponents)
+    return weights / weights.sum(axis=1, keepdims=True)  # short rows: numpy adds left to right, as the scalar loop
+
+
+_STRUCTURE = ("kind", "n_error_sets", "n_error_rate_sets")  # must agree across a batch; the rest may differ
+
+
+class BatchController:
+    """N controllers of one kind and one network shape, stepped together.
+
+    Parameters
+    ----------
+    configs : list of ControllerConfig
+        One per run. Gains, learning rate, delta, filter, floors and initial ranges may
+        differ between runs; kind and membership counts may not.
+
+    `step(reference, measurement, dt)` takes arrays of shape (N,) and returns
+    (tau, tau_c, tau_n, error, error_rate), each of shape (N,).
+    Inputs beyond the squares' overflow (the scalar FNN's log-space branch) are not
+    supported here: such runs have diverged long before.
+    """
+
+    def __init__(self, configs: list[ControllerConfig]):
+        configs = list(configs)
+        for c in configs[1:]:
+            for name in _STRUCTURE:
+                if getattr(c, name) != getattr(configs[0], name):
+                    raise ValueError(f"a batch needs one {name} for all runs: {getattr(configs[0], name)!r} "
+                                     f"and {getattr(c, name)!r}")
+        self.configs, self.n = configs, len(configs)
+        self.uses_fnn, self.uses_integral = configs[0].uses_fnn, configs[0].uses_integral
+
+        def column(name):
+            return np.array([getattr(c, name) for c in configs])
+
+        self.k_p, self.k_d = column("k_p"), column("k_d")
+        self.pi_proportional, self.pi_integral = column("pi_proportional"), column("pi_integral")
+        self.learning_rate, self.delta = column("learning_rate"), column("delta")
+        self.time_constant, self.sigma_floor = column("derivative_time_constant"), column("sigma_floor")[:, None]
+        self._templates = [FuzzyNeuralNetwork.from_config(c) for c in configs]
+        self.reset()
+
+    def reset(self) -> None:
+        t = self._templates
+        self.centres_a = np.array([x.centres_a for x in t])
+        self.widths_a = np.array([x.widths_a for x in t])
+        self.centres_b = np.array([x.centres_b for x in t])
+        self.widths_b = np.array([x.widths_b for x in t])
+        self.consequents = np.zeros((self.n, t[0].n_a * t[0].n_b))
+        self.integral = np.zeros(self.n)
+        self._e_prev = None
+        self._e_dot_value = np.zeros(self.n)
+        self._e_dot_prev = None
+        self._e_ddot_value = np.zeros(self.n)
+        self._tau_prev = None
+        self.max_abs_tau_rate = np.zeros(self.n)
+        self.steps = 0
+
+    def _derivative(self, x, previous, value, dt):
+        tc = self.time_constant
+        if previous is None:
+            return np.zeros_like(x)
+        return (tc * value + x - previous) / (tc + dt)
+
+    def step(self, reference, measurement, dt):
+        e = reference - measurement
+        e_dot = self._derivative(e, self._e_prev, self._e_dot_value, dt)
+        self._e_prev, self._e_dot_value = e, e_dot
+        if self.uses_fnn:
+            bar_a = _normalized(e, self.centres_a, self.widths_a)
+            bar_b = _normalized(e_dot, self.centres_b, self.widths_b)
+            f = self.consequents.reshape(self.n, bar_a.shape[1], bar_b.shape[1])
+            inner = (bar_b[:, None, :] * f).sum(axis=2)  # sum_j b_j f_ij, j left to right
+            tau_n = (bar_a * inner).sum(axis=1)
+        else:
+            tau_n = np.zeros(self.n)
+        u = self.k_p * e + self.k_d * e_dot
+        if self.uses_integral:
+            self.integral = self.integral + u * dt
+            tau_c = self.pi_proportional * u + self.pi_integral * self.integral
+        else:
+            tau_c = u
+        tau = tau_c - tau_n
+        if self.uses_fnn:
+            e_ddot = self._derivative(e_dot, self._e_dot_prev, self._e_ddot_value, dt)
+            self._e_dot_prev, self._e_ddot_value = e_dot, e_ddot
+            self._adapt(e, e_dot, e_dot, e_ddot, tau_c, dt, bar_a, bar_b)
+        if self._tau_prev is not None:
+            np.maximum(self.max_abs_tau_rate, np.abs(tau - self._tau_prev) / dt, out=self.max_abs_tau_rate)
+        self._tau_prev = tau
+        self.steps += 1
+        return tau, tau_c, tau_n, e, e_dot
+
+    def _adapt(self, x1, x2, x1_dot, x2_dot, tau_c, dt, bar_a, bar_b):
+        gain = self.learning_rate * (tau_c / (np.abs(tau_c) + self.delta))
+        sum_a = (bar_a * bar_a).sum(axis=1)
+        sum_b = (bar_b * bar_b).sum(axis=1)
+        step_f = dt * gain / (sum_a * sum_b)
+        # f_ij -= (step_f a_i) b_j, grouped as the scalar code's step_f * a * b
+        self.consequents -= ((step_f[:, None] * bar_a)[:, :, None] * bar_b[:, None, :]).reshape(self.n, -1)
+        self._adapt_sets(self.centres_a, self.widths_a, x1, x1_dot, gain, dt)
+        self._adapt_sets(self.centres_b, self.widths_b, x2, x2_dot, gain, dt)
+
+    def _adapt_sets(self, centres, widths, x, x_dot, gain, dt):
+        floor = self.sigma_floor
+        s = x[:, None] - centres
+        s_sq = np.maximum((s * s).sum(axis=1)[:, None], floor * floor)
+        g = gain[:, None]
+        centres += dt * (x_dot[:, None] + s * g)
+        np.clip(widths - dt * (widths + widths**3 / s_sq) * g, floor, SIGMA_CEILING, out=widths)  # floor per run
+
+    @property
+    def theorem1_condition_held(self):
+        """Per run: B_tau_dot < alpha so far (None without an FNN or before two steps)."""
+        if not self.uses_fnn or self.steps < 2:
+            return [None] * self.n
+        return [bool(v) for v in self.max_abs_tau_rate < self.learning_rate]

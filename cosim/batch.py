@@ -1,0 +1,188 @@
+"""Batches: N scenarios (say, noise seeds or learning rates) run in lockstep, one process.
+
+    from cosim.batch import run_batch
+    results = run_batch([scenario_1, scenario_2, ...], "pid-fnn", fmu_path)
+
+N Co-Simulation instances of the FMU step together; the controllers are one
+`BatchController` vectorized over N; one compiled helper call per step sets every
+instance's torque, steps it and reads its omega. Each `RunResult` is what `run` gives for
+that scenario alone, up to the last bits (NumPy's exp may round differently from libm's;
+the closed loop can amplify that to about 1e-9 over a run: see the README).
+
+Constraints: all scenarios share step and stop_time; damping changes fall on the sampling
+grid; Co-Simulation only.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import time as _time
+from dataclasses import asdict
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from controller.batch import BatchController
+
+from .errors import ConfigurationError, FMIStatusError
+from .master import COLUMNS, OMEGA_BOUND, RunResult, noise_std
+from .plant_fmu import PlantFMU
+from .scenario import Scenario
+
+__all__ = ["run_batch"]
+
+_STAGES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
+
+
+def _helper():
+    """The compiled batch_step helper, built once into the FMU cache beside the FMUs."""
+    from fmu.build import BuildError, cache_directory
+
+    source = resources.files("cosim").joinpath("c/batch_step.c").read_bytes()
+    key = hashlib.sha256(source).hexdigest()[:20]
+    library = cache_directory() / f"batch_step-{key}.so"
+    if not library.is_file():
+        library.parent.mkdir(parents=True, exist_ok=True)
+        compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+        if not compiler:
+            raise BuildError("no C compiler found for the batch helper: install gcc or set CC")
+        with tempfile.TemporaryDirectory() as tmp:
+            src = Path(tmp) / "batch_step.c"
+            src.write_bytes(source)
+            partial = Path(tmp) / "batch_step.so"
+            done = subprocess.run([compiler, "-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-o",
+                                   str(partial), str(src)], capture_output=True, text=True)
+            if done.returncode != 0:
+                raise BuildError(f"compiling the batch helper failed:\n{done.stderr.strip()}")
+            shutil.copyfile(partial, str(library) + ".partial")
+            os.replace(str(library) + ".partial", library)
+    lib = ctypes.CDLL(str(library))
+    f = lib.batch_exchange
+    f.restype = ctypes.c_int
+    pointers = ctypes.POINTER(ctypes.c_void_p)
+    f.argtypes = [ctypes.c_int, pointers, pointers, pointers, pointers,
+                  ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double,
+                  ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_uint8), ctypes.POINTER(ctypes.c_int),
+                  ctypes.POINTER(ctypes.c_int)]
+    return f
+
+
+def _check_lockstep(scenarios):
+    first = scenarios[0]
+    for s in scenarios[1:]:
+        if s.step != first.step or s.stop_time != first.stop_time:
+            raise ConfigurationError(f"{s.source}: a batch needs one step and stop_time for all runs; "
+                                     f"{first.source} has {first.step}/{first.stop_time}, this {s.step}/{s.stop_time}")
+    for s in scenarios:
+        for t, _ in s.damping:
+            if abs(t / s.step - round(t / s.step)) > 1e-9:
+                raise ConfigurationError(f"{s.source}: [damping] time {t} is not on the sampling grid; "
+                                         "allowed in a batch: multiples of step (run it alone instead)")
+
+
+def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> list[RunResult]:
+    """Run every scenario with the same controller kind and settings, in lockstep (Co-Simulation)."""
+    if not scenarios:
+        return []
+    _check_lockstep(scenarios)
+    started = _time.perf_counter()
+    n = len(scenarios)
+    configs = [s.controller_config(kind) for s in scenarios]
+    controller = BatchController(configs)
+    h, n_steps = scenarios[0].step, scenarios[0].steps
+    times = [k * h for k in range(n_steps + 1)]
+    time_column = np.array(times)
+    reference = np.empty((n_steps + 1, n))
+    for i, s in enumerate(scenarios):  # the value of the last step at or before t (as schedule_value)
+        starts = np.array([t for t, _ in s.reference]) - 1e-12
+        values = np.array([v for _, v in s.reference])
+        reference[:, i] = values[np.searchsorted(starts, time_column, side="right") - 1]
+    sigmas = [noise_std(s) for s in scenarios]
+    noise = np.zeros((n_steps + 1, n))
+    for i, s in enumerate(scenarios):
+        if sigmas[i]:
+            noise[:, i] = np.random.default_rng(s.seed).standard_normal(n_steps + 1) * sigmas[i]
+    zeta = np.array([s.initial_zeta() for s in scenarios])
+    damping = {}  # step index -> [(run, zeta)]
+    for i, s in enumerate(scenarios):
+        for t, z in s.damping:
+            damping.setdefault(int(round(t / h)), []).append((i, z))
+
+    plants = []
+    try:
+        for s in scenarios:
+            plant = PlantFMU(fmu_path, "cs")
+            plants.append(plant)
+            plant.initialize({**s.plant, **s.initial})
+        exchange = _helper()
+        fmu0 = plants[0]
+        components = (ctypes.c_void_p * n)(*[p.fmu.component for p in plants])
+        pointers = [(ctypes.c_void_p * n)(*[ctypes.cast(getattr(p.fmu.dll, name), ctypes.c_void_p).value
+                                            for p in plants]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+        vr_tau, vr_omega = fmu0.vr["tau"], fmu0.vr["omega"]
+        tau_in = np.zeros(n)
+        omega = np.array([p.omega() for p in plants])
+        status, stage = ctypes.c_int(), ctypes.c_int()
+        columns = {name: np.empty((n_steps + 1, n)) for name in COLUMNS[1:]}
+        columns["reference"] = reference
+        c_omega, c_measured, c_error, c_tau, c_tau_c, c_tau_n, c_zeta = (
+            columns[name] for name in ("omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta"))
+        alive = np.ones(n, dtype=bool)
+        active = np.ones(n, dtype=np.uint8)
+        diverged_at = [None] * n
+        report_every = max(1, min(n_steps // 100, 100))
+        for k in range(n_steps + 1):
+            t = times[k]
+            for i, z in damping.get(k, ()):
+                zeta[i] = z
+                plants[i].set_tunable("zeta", z)
+            measured = omega + noise[k]
+            tau, tau_c, tau_n, error, _ = controller.step(reference[k], measured, h)
+            c_omega[k], c_measured[k], c_error[k], c_tau[k], c_tau_c[k], c_tau_n[k], c_zeta[k] = (
+                omega, measured, error, tau, tau_c, tau_n, zeta)
+            bad = alive & ~(np.isfinite(omega) & (np.abs(omega) <= OMEGA_BOUND) & np.isfinite(tau))
+            for i in np.flatnonzero(bad):
+                diverged_at[i] = k
+                alive[i] = False
+            if k == n_steps or not alive.any():
+                break
+            tau_in[:] = np.where(alive, tau, 0.0)
+            active[:] = alive
+            failed = exchange(n, components, pointers[0], pointers[1], pointers[2], vr_tau, vr_omega,
+                              tau_in.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), t, times[k + 1] - t,
+                              omega.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                              active.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)), ctypes.byref(status),
+                              ctypes.byref(stage))
+            if failed:
+                raise FMIStatusError(f"{_STAGES[stage.value]} (batch run {failed - 1})", status.value, t)
+            if progress is not None and k % report_every == 0:
+                progress(k / n_steps)
+        for p in plants:
+            p.time = times[k]
+    finally:
+        for p in plants:
+            p.close()
+    wall = _time.perf_counter() - started
+    results = []
+    held = controller.theorem1_condition_held
+    for i, s in enumerate(scenarios):
+        last = diverged_at[i] if diverged_at[i] is not None else k
+        data = {"time": time_column[:last + 1], **{name: columns[name][:last + 1, i] for name in COLUMNS[1:]}}
+        result = RunResult(scenario=s, kind=kind, mode="cs", columns=COLUMNS, _rows=None, data=data,
+                           controller_settings=asdict(configs[i]),
+                           noise_std=sigmas[i], fmu_guid=plants[0].guid, wall_time=wall / n,
+                           theorem1_condition_held=held[i], max_abs_tau_rate=float(controller.max_abs_tau_rate[i]))
+        if diverged_at[i] is not None:
+            result.diverged = True
+            result.message = f"the run diverged at t = {times[diverged_at[i]]:.6g} s (bound |omega| <= {OMEGA_BOUND:g})"
+        else:
+            result.complete = True
+        results.append(result)
+    return results

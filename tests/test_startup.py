@@ -1,0 +1,33 @@
+"""Start-up stays lean: a run with a current cached FMU imports no CasADi, compiles nothing, loads no plotting."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+PROBE = """
+import json, subprocess, sys
+calls = []
+real_run = subprocess.run
+def spy(*args, **kwargs):
+    calls.append(args[0] if args else kwargs.get("args"))
+    return real_run(*args, **kwargs)
+subprocess.run = spy
+from cosim.cli import main
+status = main(["simulate", "--scenario", "nominal", "--controller", "pid-fnn", "--out", sys.argv[1]])
+print(json.dumps({"status": status, "modules": sorted(m for m in sys.modules
+                  if m.split(".")[0] in ("casadi", "matplotlib", "pandas")), "subprocesses": calls}))
+"""
+
+
+def test_a_paper_run_imports_no_casadi_and_compiles_nothing(fmu_path, tmp_path):
+    # fmu_path built the FMU into this session's cache; the child finds it current there.
+    done = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path / "r.csv")], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["status"] == 0
+    assert report["modules"] == []
+    assert report["subprocesses"] == []
