@@ -137,6 +137,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     finally:
         stop.restore()
     write_run(out, result, fmu_path)
+    if result.failed:
+        print(f"spherebot: error: {result.message}; the {len(result.rows)} rows so far are in {out}, "
+              "flagged in its sidecar", file=sys.stderr)
+        return 1
     if result.diverged:
         print(f"spherebot: error: {result.message}; the {len(result.rows)} rows so far are in {out}, "
               "flagged in its sidecar", file=sys.stderr)
@@ -192,14 +196,21 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr and exit status 2, like every other input error."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="spherebot",
         description="FMI co-simulation of a spherical rolling robot under adaptive neuro-fuzzy control.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=_Parser)
 
     derive = sub.add_parser("derive", help="print the derived M, C, G; --check compares them with the paper")
     derive.add_argument("--latex", action="store_true", help="print LaTeX instead of plain text")
@@ -259,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.debug:
         return args.handler(args)
-    from cosim.errors import ConfigurationError, FMIStatusError
+    from cosim.errors import ConfigurationError, FMIStatusError, RunFailed
     from fmu.build import BuildError
 
     try:
@@ -267,8 +278,15 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ConfigurationError) as exc:
         print(f"spherebot: error: {exc}", file=sys.stderr)
         return 2
-    except (BuildError, FMIStatusError) as exc:
+    except (BuildError, FMIStatusError, RunFailed) as exc:
         print(f"spherebot: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("spherebot: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # a bug of ours: one line, and the traceback with --debug
+        print(f"spherebot: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)",
+              file=sys.stderr)
         return 1
 
 

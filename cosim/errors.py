@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigurationError", "FMUError", "FMIStatusError", "SimulationDiverged", "EXIT_USAGE", "EXIT_RUNTIME"]
+__all__ = ["ConfigurationError", "FMUError", "FMIStatusError", "RunFailed", "SimulationDiverged", "EXIT_USAGE",
+           "EXIT_RUNTIME"]
 
 EXIT_USAGE = 2  # bad command line, scenario file, FMU or output path
 EXIT_RUNTIME = 1  # the run itself failed
@@ -33,5 +34,11 @@ class FMIStatusError(RuntimeError):
 
 class SimulationDiverged(RuntimeError):
     """The closed loop left the sane range (non-finite values or |omega| beyond the bound)."""
+
+    exit_status = EXIT_RUNTIME
+
+
+class RunFailed(RuntimeError):
+    """A run of a multi-run command (reproduce, study) did not complete."""
 
     exit_status = EXIT_RUNTIME

@@ -16,7 +16,7 @@ import numpy as np
 from controller import make_controller
 from fmu.variables import BY_NAME
 
-from .errors import SimulationDiverged
+from .errors import FMIStatusError, SimulationDiverged
 from .plant_fmu import PlantFMU
 from .scenario import Scenario
 
@@ -44,6 +44,7 @@ class RunResult:
     complete: bool = False
     diverged: bool = False
     interrupted: bool = False
+    failed: bool = False  # an FMI call failed; `message` names it
     message: str = ""
     wall_time: float = 0.0
     theorem1_condition_held: bool | None = None
@@ -205,6 +206,9 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
             result.complete = not result.interrupted
         except SimulationDiverged as exc:
             result.diverged = True
+            result.message = str(exc)
+        except FMIStatusError as exc:  # keep the rows so far; the caller reports the call and status
+            result.failed = True
             result.message = str(exc)
     result.theorem1_condition_held = controller.theorem1_condition_held
     result.max_abs_tau_rate = controller.max_abs_tau_rate

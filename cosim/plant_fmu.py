@@ -21,6 +21,46 @@ _c_double_p = ctypes.POINTER(ctypes.c_double)
 _c_uint_p = ctypes.POINTER(ctypes.c_uint)
 
 
+MAX_UNPACKED_BYTES = 256 * 1024 * 1024  # an FMU of this model is < 1 MiB; anything near this is hostile
+MAX_ENTRIES = 10_000
+
+
+def safe_extract(path: Path, target: Path) -> None:
+    """Unpack an FMU, refusing entries that escape `target`, absolute paths, links and zip bombs."""
+    import stat
+
+    with zipfile.ZipFile(path) as archive:
+        infos = archive.infolist()
+        if len(infos) > MAX_ENTRIES:
+            raise FMUError(f"{path}: refused: {len(infos)} entries (allowed: at most {MAX_ENTRIES})")
+        total = sum(info.file_size for info in infos)
+        if total > MAX_UNPACKED_BYTES:
+            raise FMUError(f"{path}: refused: unpacks to {total} bytes (allowed: at most {MAX_UNPACKED_BYTES})")
+        root = target.resolve()
+        for info in infos:
+            name = info.filename
+            if name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":"):
+                raise FMUError(f"{path}: refused: entry '{name}' has an absolute path")
+            if stat.S_ISLNK(info.external_attr >> 16):
+                raise FMUError(f"{path}: refused: entry '{name}' is a symbolic link")
+            destination = (root / name).resolve()
+            if destination != root and root not in destination.parents:
+                raise FMUError(f"{path}: refused: entry '{name}' would be written outside the extraction folder")
+        written = 0
+        for info in infos:
+            destination = root / info.filename
+            if info.is_dir():
+                destination.mkdir(parents=True, exist_ok=True)
+                continue
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            with archive.open(info) as src, open(destination, "wb") as dst:
+                while block := src.read(1 << 20):  # count what is really inflated, not what the header claims
+                    written += len(block)
+                    if written > MAX_UNPACKED_BYTES:
+                        raise FMUError(f"{path}: refused: unpacks to more than {MAX_UNPACKED_BYTES} bytes")
+                    dst.write(block)
+
+
 def _read_model_description(path: Path):
     from fmpy import read_model_description
 
@@ -69,7 +109,6 @@ class PlantFMU:
 
     def __init__(self, path, mode: str = "me", substeps: int = 1, solver: str = "rk4",
                  relative_tolerance: float = 1e-10):
-        from fmpy import extract
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
         self.path = Path(path)
@@ -90,7 +129,15 @@ class PlantFMU:
         self.model_description = md
         self.guid = md.guid
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self._unzipdir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="spherebot-run-"))
+        self._unzipdir = tempfile.mkdtemp(prefix="spherebot-run-")
+        try:
+            safe_extract(self.path, Path(self._unzipdir))
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            self.close()
+            raise FMUError(f"{self.path}: cannot be unpacked ({exc})") from None
+        except FMUError:
+            self.close()
+            raise
         cls = FMU2Model if mode == "me" else FMU2Slave
         try:
             self.fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, modelIdentifier=interface.modelIdentifier,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, RunFailed
 from .master import run
 from .metrics import METRIC_NAMES, run_metrics
 from .results import atomic_write, csv_bytes, write_run
@@ -196,7 +196,8 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr) -> dict:
         result = run(scenario, kind, fmu_path, mode, progress=progress)
         write_run(out / f"{scenario_name}_{kind}.csv", result, fmu_path)
         if not result.complete:
-            raise RuntimeError(f"{scenario_name} with {kind}: {result.message}")
+            raise RunFailed(f"{scenario_name} with {kind}: {result.message} (its rows are in "
+                            f"{out / f'{scenario_name}_{kind}.csv'})")
         results[(scenario_name, kind)] = result
         metrics[(scenario_name, kind)] = run_metrics(result.array("time"), result.array("reference"),
                                                      result.array("omega"))

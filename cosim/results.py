@@ -22,8 +22,12 @@ def check_output_path(path) -> Path:
         raise ConfigurationError(f"{path}: is a directory; allowed: a file path such as {path / 'run.csv'}")
     if not directory.is_dir():
         raise ConfigurationError(f"{path}: directory {directory} does not exist")
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise ConfigurationError(f"{path}: directory {directory} is not writable")
+    try:  # a real probe: access() says yes to root even on read-only file systems
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=directory)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigurationError(f"{path}: directory {directory} is not writable ({exc.strerror})") from None
     return path
 
 
@@ -102,6 +106,7 @@ def sidecar(result, fmu_path) -> dict:
         "complete": result.complete,
         "diverged": result.diverged,
         "interrupted": result.interrupted,
+        "failed": result.failed,
         "message": result.message,
         "theorem1": {"condition_held": result.theorem1_condition_held,
                      "max_abs_tau_rate": result.max_abs_tau_rate,

@@ -1,0 +1,226 @@
+"""The bad-input battery: every bad input gets exit 2 (usage, configuration) or 1 (runtime), one line on
+stderr naming file, key, value and what is allowed, no traceback, and no output written or touched."""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+GOOD = """
+[simulation]
+stop_time = 0.05
+step = 0.001
+[reference]
+steps = [[0.0, 1.0]]
+"""
+EXISTING = b"an earlier result that must survive\n"
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bad-input")
+    os.chmod(path, 0o755)  # the unprivileged cases below must be able to enter it
+    return path
+
+
+def scenario(workdir, name, text):
+    path = workdir / name
+    path.write_text(text)
+    return str(path)
+
+
+# Root reads and writes through any file mode; dropping these two capabilities makes modes count again.
+UNPRIVILEGED = (["setpriv", "--bounding-set=-dac_override,-dac_read_search",
+                 "--inh-caps=-dac_override,-dac_read_search"] if os.geteuid() == 0 else [])
+
+
+def spherebot(args, cwd=None, unprivileged=False):
+    prefix = UNPRIVILEGED if unprivileged else []
+    return subprocess.run([*prefix, sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True,
+                          cwd=cwd or ROOT, timeout=300)
+
+
+def assert_clean_failure(done, status, pattern):
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert done.returncode == status, done.stderr
+    assert "Traceback" not in done.stderr
+    assert len(lines) == 1, done.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+def zip_with(path, entries, modes=None):
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in entries.items():
+            info = zipfile.ZipInfo(name)
+            if modes and name in modes:
+                info.external_attr = modes[name] << 16
+            archive.writestr(info, data)
+    return str(path)
+
+
+OTHER_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="BouncingBall" guid="{1}">
+  <CoSimulation modelIdentifier="BouncingBall"/>
+  <ModelVariables><ScalarVariable name="h" valueReference="0" causality="output"><Real/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="1"/></Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+@pytest.fixture(scope="module")
+def bad_fmus(workdir, fmu_path):
+    d = workdir / "fmus"
+    d.mkdir()
+    (d / "text.fmu").write_text("not a zip")
+    data = Path(fmu_path).read_bytes()
+    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
+    zip_with(d / "no-md.fmu", {"binaries/linux64/x.so": b"\0"})
+    zip_with(d / "other-model.fmu", {"modelDescription.xml": OTHER_MODEL})
+    with zipfile.ZipFile(fmu_path) as src, zipfile.ZipFile(d / "wrong-guid.fmu", "w") as dst:
+        for info in src.infolist():
+            content = src.read(info)
+            if info.filename == "modelDescription.xml":
+                content = re.sub(rb'guid="[^"]+"', b'guid="{00000000-0000-0000-0000-000000000000}"', content)
+            dst.writestr(info, content)
+
+    def with_model(name, extra, modes=None):
+        entries = {"modelDescription.xml": zipfile.ZipFile(fmu_path).read("modelDescription.xml"), **extra}
+        return zip_with(d / name, entries, modes)
+
+    with_model("slip.fmu", {"../escaped.txt": b"x"})
+    with_model("absolute.fmu", {"/tmp/spherebot-absolute.txt": b"x"})
+    with_model("link.fmu", {"binaries/linux64/link": b"/etc/passwd"}, modes={"binaries/linux64/link": 0o120777})
+    with zipfile.ZipFile(d / "bomb.fmu", "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+        archive.writestr("modelDescription.xml", zipfile.ZipFile(fmu_path).read("modelDescription.xml"))
+        archive.writestr("resources/zeros.bin", b"\0" * (257 * 1024 * 1024))
+    return d
+
+
+SCENARIO_CASES = [
+    ("missing", None, 2, r"missing\.toml: no such scenario file"),
+    ("directory", "DIR", 2, r"is a directory, not a scenario file"),
+    ("malformed", "[simulation\nstop_time = 1\n", 2, r"malformed\.toml: malformed TOML"),
+    ("binary", b"\xff\xfe\x00bad".decode("latin-1"), 2, r"binary\.toml: (not UTF-8|malformed TOML)"),
+    ("unknown-key", GOOD.replace("step = 0.001", "step = 0.001\nstoptime = 1.0"),
+     2, r"unknown-key\.toml: \[simulation\] stoptime: unknown key \(did you mean 'stop_time'\?\)"),
+    ("unknown-section", GOOD + "[plnt]\nR = 0.3\n", 2, r"\[plnt\]: unknown section \(did you mean 'plant'\?\)"),
+    ("wrong-type", GOOD.replace("stop_time = 0.05", 'stop_time = "long"'), 2,
+     r"\[simulation\] stop_time: 'long' is not a number; allowed: a number > 0"),
+    ("nan-step", GOOD.replace("step = 0.001", "step = nan"), 2, r"\[simulation\] step: nan is not finite"),
+    ("zero-step", GOOD.replace("step = 0.001", "step = 0.0"), 2, r"\[simulation\] step: 0.0 is out of range"),
+    ("negative-stop", GOOD.replace("stop_time = 0.05", "stop_time = -1.0"), 2, r"stop_time: -1.0 is out of range"),
+    ("zero-mass", GOOD + "[plant]\nM_s = 0.0\n", 2, r"\[plant\] M_s: 0.0 is out of range; allowed: > 0 kg"),
+    ("negative-length", GOOD + "[plant]\nl = -0.1\n", 2, r"\[plant\] l: -0.1 is out of range; allowed: > 0 m"),
+    ("inf-radius", GOOD + "[plant]\nR = inf\n", 2, r"\[plant\] R: inf is not finite"),
+    ("zero-rate", GOOD + "[controller]\nlearning_rate = 0.0\n", 2, r"\[controller\] learning_rate: 0.0 is out of range"),
+    ("negative-snr", GOOD + "[noise]\nsnr_db = -20.0\n", 2, r"\[noise\] snr_db: -20.0 is out of range"),
+    ("zero-snr", GOOD + "[noise]\nsnr_db = 0.0\n", 2, r"\[noise\] snr_db: 0.0 is out of range"),
+    ("unsorted", GOOD.replace("[[0.0, 1.0]]", "[[0.0, 1.0], [0.03, 2.0], [0.02, 1.0]]"), 2,
+     r"\[reference\] steps\[2\]: time 0.02 does not follow 0.03"),
+    ("arity", GOOD.replace("[[0.0, 1.0]]", "[[0.0, 1.0, 2.0]]"), 2, r"steps\[0\]: \[0.0, 1.0, 2.0\] is not a \[t, value\] pair"),
+    ("beyond", GOOD + "[damping]\nsteps = [[1.0, 0.5]]\n", 2, r"\[damping\] steps\[0\]: time 1.0 is beyond stop_time 0.05"),
+]
+
+
+@pytest.mark.parametrize("name, text, status, pattern", SCENARIO_CASES, ids=[c[0] for c in SCENARIO_CASES])
+def test_bad_scenarios(workdir, fmu_path, name, text, status, pattern):
+    if text is None:
+        path = str(workdir / f"{name}.toml")
+    elif text == "DIR":
+        path = str(workdir / f"{name}.toml")
+        os.makedirs(path, exist_ok=True)
+    else:
+        path = scenario(workdir, f"{name}.toml", text)
+    out = workdir / f"{name}.csv"
+    out.write_bytes(EXISTING)
+    done = spherebot(["simulate", "--scenario", path, "--controller", "pid", "--out", str(out), "--fmu", str(fmu_path)])
+    assert_clean_failure(done, status, pattern)
+    assert out.read_bytes() == EXISTING and not out.with_suffix(".json").exists()
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["simulate", "--scenario", "nominl", "--controller", "pid"], r"unknown scenario 'nominl' \(did you mean 'nominal'\?\)"),
+    (["simulate", "--scenario", "nominal", "--controller", "pdi"], r"--controller: 'pdi' is unknown; allowed: pd, pd-fnn"),
+    (["simulate", "--scenario", "nominal", "--controller", "pid", "--mode", "xx"], r"argument --mode: invalid choice"),
+    (["simulate", "--scenario", "nominal"], r"the following arguments are required: --controller"),
+])
+def test_bad_command_lines(workdir, fmu_path, args, pattern):
+    out = workdir / "cli.csv"
+    if "--out" not in args and len(args) > 3:
+        args = args + ["--out", str(out)]
+    done = spherebot(args + ["--fmu", str(fmu_path)])
+    assert_clean_failure(done, 2, pattern)
+    assert not out.exists()
+
+
+FMU_CASES = [
+    ("missing.fmu", 2, r"missing\.fmu: no such FMU file"),
+    ("text.fmu", 2, r"text\.fmu: not an FMU \(not a zip archive\)"),
+    ("truncated.fmu", 2, r"truncated\.fmu: (not an FMU|corrupt archive)"),
+    ("no-md.fmu", 2, r"no-md\.fmu: not an FMU \(no modelDescription\.xml in the archive\)"),
+    ("other-model.fmu", 2, r"other-model\.fmu: not a SphericalRobot FMU \(model 'BouncingBall' lacks the variables theta"),
+    ("wrong-guid.fmu", 2, r"wrong-guid\.fmu: cannot be instantiated"),
+    ("slip.fmu", 2, r"slip\.fmu: refused: entry '\.\./escaped\.txt' would be written outside"),
+    ("absolute.fmu", 2, r"absolute\.fmu: refused: entry '/tmp/spherebot-absolute\.txt' has an absolute path"),
+    ("link.fmu", 2, r"link\.fmu: refused: entry 'binaries/linux64/link' is a symbolic link"),
+    ("bomb.fmu", 2, r"bomb\.fmu: refused: unpacks to \d+ bytes \(allowed: at most 268435456\)"),
+]
+
+
+@pytest.mark.parametrize("name, status, pattern", FMU_CASES, ids=[c[0] for c in FMU_CASES])
+def test_bad_fmus(workdir, bad_fmus, name, status, pattern):
+    out = workdir / f"fmu-{name}.csv"
+    out.write_bytes(EXISTING)
+    done = spherebot(["simulate", "--scenario", "nominal", "--controller", "pid", "--out", str(out),
+                      "--fmu", str(bad_fmus / name)])
+    assert_clean_failure(done, status, pattern)
+    assert out.read_bytes() == EXISTING
+    assert not (workdir.parent / "escaped.txt").exists() and not Path("/tmp/spherebot-absolute.txt").exists()
+
+
+def test_output_in_a_missing_directory(workdir, fmu_path):
+    done = spherebot(["simulate", "--scenario", "nominal", "--controller", "pid", "--out",
+                      str(workdir / "nope" / "r.csv"), "--fmu", str(fmu_path)])
+    assert_clean_failure(done, 2, r"nope/r\.csv: directory .*nope does not exist")
+
+
+def test_output_in_an_unwritable_directory(workdir, fmu_path):
+    locked = workdir / "locked"
+    locked.mkdir(exist_ok=True)
+    locked.chmod(0o555)
+    done = spherebot(["simulate", "--scenario", "nominal", "--controller", "pid", "--out", str(locked / "r.csv"),
+                      "--fmu", str(fmu_path)], unprivileged=True)
+    assert_clean_failure(done, 2, r"locked/r\.csv: directory .*locked is not writable")
+    assert os.listdir(locked) == []
+
+
+def test_unreadable_scenario_file(workdir, fmu_path):
+    path = Path(scenario(workdir, "secret.toml", GOOD))
+    path.chmod(0o000)
+    done = spherebot(["simulate", "--scenario", str(path), "--controller", "pid", "--out", str(workdir / "s.csv"),
+                      "--fmu", str(fmu_path)], unprivileged=True)
+    assert_clean_failure(done, 2, r"secret\.toml: cannot be read \(permission denied\)")
+    assert not (workdir / "s.csv").exists()
+
+
+def test_a_successful_run_replaces_the_output_atomically(workdir, fmu_path):
+    out = workdir / "replace.csv"
+    out.write_bytes(EXISTING)
+    done = spherebot(["simulate", "--scenario", scenario(workdir, "good.toml", GOOD), "--controller", "pid",
+                      "--out", str(out), "--fmu", str(fmu_path)])
+    assert done.returncode == 0, done.stderr
+    assert out.read_text().startswith("time,reference,omega,")
+    assert not [p for p in os.listdir(workdir) if p.endswith((".partial", ".probe"))]
+
+
+def test_debug_shows_the_traceback(workdir, fmu_path):
+    done = spherebot(["--debug", "simulate", "--scenario", str(workdir / "absent.toml"), "--controller", "pid",
+                      "--out", str(workdir / "d.csv"), "--fmu", str(fmu_path)])
+    assert done.returncode != 0 and "Traceback" in done.stderr
