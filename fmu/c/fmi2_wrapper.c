@@ -717,8 +717,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     {
         const double steps = ceil(communicationStepSize / inst->s.p[SOLVER_STEP_INDEX] - 1e-9);
-        if (!(steps <= 1e7)) {
-            LOG_ERROR(inst, "fmi2DoStep: step %g needs more than 1e7 internal steps of %g s", communicationStepSize,
+        if (!(steps <= 1e6)) {
+            LOG_ERROR(inst, "fmi2DoStep: step %g needs more than 1e6 internal steps of %g s", communicationStepSize,
                       inst->s.p[SOLVER_STEP_INDEX]);
             return fmi2Error;
         }
