@@ -57,13 +57,18 @@ class UsageError(Exception):
 def _cmd_build_fmu(args: argparse.Namespace) -> int:
     from fmpy import read_model_description
 
-    from fmu import build_fmu
+    from fmu import build_fmu, parse_platforms
 
-    path = build_fmu(args.out, rebuild=args.rebuild)
+    try:
+        platforms = parse_platforms(args.platforms)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms)
     md = read_model_description(path)
     interfaces = [name for name, present in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
                   if present]
-    print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces {', '.join(interfaces)}")
+    print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces {', '.join(interfaces)}\n"
+          f"  platforms {', '.join(platforms)}")
     return 0
 
 
@@ -223,6 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build-fmu", help="write SphericalRobot.fmu (FMI 2.0, Model Exchange and Co-Simulation)")
     build.add_argument("--out", metavar="DIR", default=".", help="directory to write SphericalRobot.fmu into (default .)")
     build.add_argument("--rebuild", action="store_true", help="rebuild even if the cached FMU is current")
+    build.add_argument("--platforms", default="linux64", metavar="P,Q",
+                       help="binaries to carry: linux64,win64,darwin64 (win64, darwin64 need the 'cross' extra: zig)")
     build.set_defaults(handler=_cmd_build_fmu)
 
     validate = sub.add_parser("validate", help="validate any FMU with FMPy's checks; exit 1 on problems")

@@ -15,14 +15,18 @@ from pathlib import Path
 
 from .variables import MODEL_NAME
 
-__all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "cache_directory", "build_fmu", "fmu_key"]
+__all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "PLATFORMS", "cache_directory", "build_fmu",
+           "compile_with_zig", "fmu_key", "parse_platforms"]
 
 FMU_FILENAME = f"{MODEL_NAME}.fmu"
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden")
 SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
                   "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-_PLATFORM = "linux64"
+# FMI 2.0 platform folder -> (zig target, library suffix). linux64 is built by the system compiler.
+PLATFORMS = {"linux64": ("x86_64-linux-gnu", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
+             "darwin64": ("x86_64-macos", ".dylib")}
+ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden")
 
 
 class BuildError(RuntimeError):
@@ -120,6 +124,9 @@ def _write_sources(src: Path, guid: str) -> list[str]:
         shutil.copyfile(_fmi_header_dir() / name, src / name)
     (src / "all.c").write_text(
         "/* Unity build of the FMU: compile this one file (see modelDescription.xml SourceFiles). */\n"
+        "/* Keep CasADi's generated functions private to the FMU: only fmi2* is exported, so two\n"
+        " * CasADi-generated FMUs in one process cannot clash. */\n"
+        "#define CASADI_SYMBOL_EXPORT\n"
         "/* CasADi's generated functions share one signature and leave some of its parameters unused. */\n"
         "#if defined(__GNUC__)\n#pragma GCC diagnostic push\n"
         '#pragma GCC diagnostic ignored "-Wunused-parameter"\n#endif\n'
@@ -129,7 +136,30 @@ def _write_sources(src: Path, guid: str) -> list[str]:
     return ["all.c"]
 
 
-def _build(target: Path, flags: tuple[str, ...], key: str) -> None:
+def zig_command() -> list[str]:
+    """How to run zig's C compiler from the `ziglang` package (the `cross` extra)."""
+    import importlib.util
+    import sys
+
+    if importlib.util.find_spec("ziglang") is None:
+        raise BuildError("cross-compiling needs zig: pip install 'spherebot-cosim[cross]' (the ziglang package)")
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
+def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
+    """Compile sources/all.c into `library` for an FMI platform with zig's clang."""
+    zig_target, _ = PLATFORMS[platform]
+    with tempfile.TemporaryDirectory(prefix="spherebot-zig-") as tmp:
+        output = Path(tmp) / library.name  # zig writes .lib/.pdb beside a DLL: keep those out of the FMU
+        cmd = [*zig_command(), "-target", zig_target, *ZIG_FLAGS, "-I", str(sources), "-o", str(output),
+               str(sources / "all.c")]
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise BuildError(f"cross-compiling the FMU for {platform} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        shutil.copyfile(output, library)
+
+
+def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...] = ("linux64",)) -> None:
     from .codegen import dependency_sparsity
     from .model_description import model_description_xml
 
@@ -137,15 +167,19 @@ def _build(target: Path, flags: tuple[str, ...], key: str) -> None:
     with tempfile.TemporaryDirectory(prefix="spherebot-fmu-") as tmp:
         root = Path(tmp)
         src = root / "sources"
-        binary_dir = root / "binaries" / _PLATFORM
         src.mkdir()
-        binary_dir.mkdir(parents=True)
         source_files = _write_sources(src, guid)
-        library = binary_dir / f"{MODEL_NAME}.so"
-        cmd = [_compiler(), *flags, "-I", str(src), "-o", str(library), str(src / "all.c"), "-lm"]
-        done = subprocess.run(cmd, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        for platform in platforms:
+            binary_dir = root / "binaries" / platform
+            binary_dir.mkdir(parents=True)
+            library = binary_dir / f"{MODEL_NAME}{PLATFORMS[platform][1]}"
+            if platform != "linux64":
+                compile_with_zig(src, platform, library)
+                continue
+            cmd = [_compiler(), *flags, "-I", str(src), "-o", str(library), str(src / "all.c"), "-lm"]
+            done = subprocess.run(cmd, capture_output=True, text=True)
+            if done.returncode != 0:
+                raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
         from cosim import __version__
 
         tool = f"spherebot-cosim {__version__} (CasADi {_casadi_version()})"
@@ -161,7 +195,18 @@ def _build(target: Path, flags: tuple[str, ...], key: str) -> None:
         os.replace(partial, target)  # atomic: a reader sees the old FMU or the new one, never half
 
 
-def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False) -> Path:
+def parse_platforms(text: str) -> tuple[str, ...]:
+    """'linux64,win64' -> ('linux64', 'win64'), checked; linux64 is always included (the FMU is run here)."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in PLATFORMS]
+    if unknown or not names:
+        raise ValueError(f"--platforms: {text!r} has unknown platforms {', '.join(unknown) or '(none given)'}; "
+                         f"allowed: {', '.join(PLATFORMS)}")
+    return tuple(p for p in PLATFORMS if p in names or p == "linux64")
+
+
+def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False,
+              platforms: tuple[str, ...] = ("linux64",)) -> Path:
     """Return the path of a current SphericalRobot.fmu, building it only when its sources changed.
 
     Parameters
@@ -172,13 +217,17 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
         Build with ``-fsanitize=address,undefined`` (load it with libasan preloaded).
     rebuild : bool, optional
         Build even when the cache holds a current FMU.
+    platforms : tuple of str, optional
+        FMI platform folders to carry binaries for: linux64 (system compiler), win64 and
+        darwin64 (cross-compiled with zig, the `cross` extra). The GUID is the same for all.
     """
     key = fmu_key(sanitize)
-    cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}" / FMU_FILENAME
+    extra = "".join(f"-{p}" for p in platforms if p != "linux64")
+    cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}{extra}" / FMU_FILENAME
     try:
         if rebuild or not cached.is_file():
             cached.parent.mkdir(parents=True, exist_ok=True)
-            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key)
+            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key, tuple(platforms))
         if out_dir is None:
             return cached
         out = Path(out_dir)
