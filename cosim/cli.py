@@ -194,6 +194,26 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from cosim.sweep import load_study, run_study
+
+    study = load_study(args.study)
+    out = Path(args.out) if args.out else Path(args.study).with_suffix("")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} exists and is not a directory")
+    fmu_path = _resolve_fmu(args.fmu)
+    outcome = run_study(study, fmu_path, out, scheduler=args.scheduler, workers=args.workers,
+                        save_runs=args.save_runs)
+    print(f"{out}: {outcome['done']} of {outcome['cases']} cases in metrics.csv and metrics.parquet"
+          + (f", {outcome['figure']}" if outcome["figure"] else ""))
+    if outcome["interrupted"]:
+        print("spherebot: interrupted; run the same command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from cosim.bench import run_benchmark
 
@@ -264,6 +284,15 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--out", metavar="FILE.csv", help="also write the table as CSV")
     study.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     study.set_defaults(handler=_cmd_study)
+
+    sweep = sub.add_parser("sweep", help="a parameter study (grid and Monte-Carlo) on Dask; resumable")
+    sweep.add_argument("study", metavar="STUDY.toml", help="the study file (see cosim/sweep.py or the README)")
+    sweep.add_argument("--out", metavar="DIR", help="results folder (default: the study file's name without .toml)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a LocalCluster)")
+    sweep.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: all cores)")
+    sweep.add_argument("--save-runs", action="store_true", help="also write every run's CSV into DIR/runs")
+    sweep.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+    sweep.set_defaults(handler=_cmd_sweep)
 
     bench = sub.add_parser("bench", help="measure where a paper run's time goes (table with ratios)")
     bench.add_argument("--repeats", type=int, default=3, metavar="N", help="best of N for each row (default 3)")

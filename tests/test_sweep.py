@@ -1,0 +1,123 @@
+"""Parameter studies on Dask: expansion, validation, a LocalCluster run, resuming, interrupting."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.cli import main
+from cosim.errors import ConfigurationError
+from cosim.sweep import expand_cases, load_study
+
+ROOT = Path(__file__).resolve().parent.parent
+SHORT = """
+[simulation]
+stop_time = 0.5
+step = 0.001
+[reference]
+steps = [[0.0, 1.0]]
+"""
+STUDY = """
+[study]
+scenario = "short.toml"
+controller = "pid-fnn"
+[grid]
+"controller.learning_rate" = [10.0, 100.0]
+"plant.zeta" = [0.2, 0.5]
+[random]
+draws = 2
+seed = 3
+"plant.I_p" = { uniform = [0.005, 0.02] }
+"noise.seed" = { integers = [0, 99] }
+"""
+
+
+@pytest.fixture
+def study_dir(tmp_path):
+    (tmp_path / "short.toml").write_text(SHORT)
+    (tmp_path / "study.toml").write_text(STUDY)
+    return tmp_path
+
+
+def test_grid_times_draws_is_deterministic(study_dir):
+    study = load_study(study_dir / "study.toml")
+    assert len(study.cases) == 2 * 2 * 2
+    assert study.cases == load_study(study_dir / "study.toml").cases
+    assert {c["controller.learning_rate"] for c in study.cases} == {10.0, 100.0}
+    assert all(0.005 <= c["plant.I_p"] <= 0.02 and 0 <= c["noise.seed"] <= 99 for c in study.cases)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[grid]\n"plant.zeta" = []\n', r"\[grid\] plant.zeta: \[\] is not a non-empty list"),
+    ('[grid]\n"plnt.zeta" = [0.1]\n', r"'plnt.zeta': not a field"),
+    ('[grid]\n"plant.zeta" = [-0.1]\n', r"\[plant\] zeta: -0.1 is out of range"),
+    ('[random]\n"plant.R" = { normal = [0, 1] }\n', r"\[random\] plant.R: .* is not allowed"),
+    ('[study]\ncontroller = "pi"\n', r"\[study\] controller: 'pi' is unknown"),
+    ('[stuff]\n', r"\[stuff\]: unknown section"),
+])
+def test_study_errors_name_the_file_and_key(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigurationError, match=message):
+        load_study(path)
+
+
+def test_sweep_on_a_local_cluster_resumes(study_dir, fmu_path):
+    out = study_dir / "results"
+    args = ["sweep", str(study_dir / "study.toml"), "--out", str(out), "--workers", "2", "--fmu", str(fmu_path),
+            "--save-runs"]
+    assert main(args) == 0
+    frame = pd.read_csv(out / "metrics.csv")
+    assert len(frame) == 8 and frame["complete"].all()
+    assert set(pd.read_parquet(out / "metrics.parquet")["case"]) == set(frame["case"])
+    assert (out / "figure.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(list((out / "runs").glob("*.csv"))) == 8
+    # the learning rate matters, and the rows say so
+    by_rate = frame.groupby("controller.learning_rate")["iae"].mean()
+    assert by_rate[100.0] < by_rate[10.0]
+    # resume: remove two cases; only they run again, and the others' files are untouched
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
+    removed = sorted(stamps)[:2]
+    for name in removed:
+        (out / "cases" / name).unlink()
+    assert main(args) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
+    assert set(after) == set(stamps)
+    assert all(after[n] == stamps[n] for n in stamps if n not in removed)
+    assert len(pd.read_csv(out / "metrics.csv")) == 8
+
+
+def test_sweep_on_an_existing_scheduler(study_dir, fmu_path):
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        out = study_dir / "remote"
+        assert main(["sweep", str(study_dir / "study.toml"), "--out", str(out), "--scheduler",
+                     cluster.scheduler_address, "--fmu", str(fmu_path)]) == 0
+    assert len(pd.read_csv(out / "metrics.csv")) == 8
+
+
+def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
+    (study_dir / "short.toml").write_text(SHORT.replace("stop_time = 0.5", "stop_time = 4.0"))
+    (study_dir / "many.toml").write_text(STUDY.replace("draws = 2", "draws = 10"))
+    out = study_dir / "many"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study_dir / "many.toml"), "--out",
+                             str(out), "--workers", "2", "--fmu", str(fmu_path)], cwd=ROOT, stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list((out / "cases").glob("*.json"))) < 2:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "resume" in err and "Traceback" not in err
+    done = list((out / "cases").glob("*.json"))
+    assert 2 <= len(done) < 40
+    for path in done:
+        json.loads(path.read_text())  # every case file is whole
+    assert len(pd.read_csv(out / "metrics.csv")) == len(done)
