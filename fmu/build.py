@@ -23,6 +23,7 @@ CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibilit
 SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
                   "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_C_SOURCES = ("fmu_core.c", "fmi2_wrapper.c")  # hand-written, model-independent
 # FMI 2.0 platform folder -> (zig target, library suffix). linux64 is built by the system compiler.
 PLATFORMS = {"linux64": ("x86_64-linux-gnu", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
              "darwin64": ("x86_64-macos", ".dylib")}
@@ -78,7 +79,7 @@ def _inputs(flags: tuple[str, ...]) -> _Inputs:
         for path in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
             if path.name.endswith(".py"):
                 sources.append((f"{package}/{path.name}", path.read_bytes()))
-    wrapper = resources.files("fmu").joinpath("c/fmi2_wrapper.c").read_bytes()
+    wrapper = b"".join(resources.files("fmu").joinpath(f"c/{name}").read_bytes() for name in _C_SOURCES)
     headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in _FMI_HEADERS)
     return _Inputs(tuple(sources), wrapper, headers, _casadi_version(), flags)
 
@@ -119,7 +120,8 @@ def _write_sources(src: Path, guid: str) -> list[str]:
 
     generate_model_functions(src)
     (src / "model_config.h").write_text(generate_config_header(guid))
-    shutil.copyfile(resources.files("fmu").joinpath("c/fmi2_wrapper.c"), src / "fmi2_wrapper.c")
+    for name in _C_SOURCES:
+        shutil.copyfile(resources.files("fmu").joinpath(f"c/{name}"), src / name)
     for name in _FMI_HEADERS:
         shutil.copyfile(_fmi_header_dir() / name, src / name)
     (src / "all.c").write_text(

@@ -110,7 +110,7 @@ def generate_config_header(guid: str) -> str:
         f"#define JAC_COLS {n_cols}",
         *(f"#define CASADI_{k.upper()} {v}" for k, v in sizes.items()),
         "",
-        "enum { KIND_STATE, KIND_DERIVATIVE, KIND_INPUT, KIND_PARAMETER, KIND_OUTPUT };",
+        "enum { KIND_STATE, KIND_DERIVATIVE, KIND_INPUT, KIND_PARAMETER, KIND_OUTPUT, KIND_INDEPENDENT };",
         "enum { MINIMUM_NONE, MINIMUM_POSITIVE, MINIMUM_NON_NEGATIVE };",
         "",
         "static const int VAR_KIND[N_VARIABLES] = {"

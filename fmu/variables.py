@@ -12,14 +12,14 @@ from dataclasses import dataclass
 from plant_model import PARAMETER_NAMES, RobotParameters
 from plant_model.state import STATE_NAMES
 
-__all__ = ["Variable", "VARIABLES", "BY_NAME", "STATES", "DERIVATIVES", "INPUTS", "PARAMETERS", "OUTPUTS",
+__all__ = ["Variable", "VARIABLES", "BY_NAME", "STATES", "DERIVATIVES", "INPUTS", "PARAMETERS", "OUTPUTS", "INDEPENDENT",
            "OUTPUT_NAMES", "MODEL_NAME", "DEFAULT_SOLVER_STEP"]
 
 MODEL_NAME = "SphericalRobot"
 DEFAULT_SOLVER_STEP = 1e-3  # Co-Simulation's internal RK4 step [s]: the paper's sampling period
 
-# kind: the C storage a variable lives in (state x, derivative dx, input u, parameter p, output y).
-KINDS = ("state", "derivative", "input", "parameter", "output")
+# kind: the C storage a variable lives in (state x, derivative dx, input u, parameter p, output y, the time).
+KINDS = ("state", "derivative", "input", "parameter", "output", "independent")
 
 
 @dataclass(frozen=True)
@@ -89,6 +89,9 @@ def _build_table() -> tuple[Variable, ...]:
         unit, desc = _OUTPUT_INFO[name]
         add(name=name, kind="output", index=i, causality="output", variability="continuous", initial="calculated",
             start=None, unit=unit, description=desc)
+    # Last, so that every other value reference stays as it was before FMI 3.0 asked for it.
+    add(name="time", kind="independent", index=0, causality="independent", variability="continuous", initial=None,
+        start=None, unit="s", description="simulation time (read only)")
     return tuple(rows)
 
 
@@ -100,4 +103,4 @@ def _of(kind: str) -> tuple[Variable, ...]:
     return tuple(v for v in VARIABLES if v.kind == kind)
 
 
-STATES, DERIVATIVES, INPUTS, PARAMETERS, OUTPUTS = (_of(k) for k in KINDS)
+STATES, DERIVATIVES, INPUTS, PARAMETERS, OUTPUTS, INDEPENDENT = (_of(k) for k in KINDS)
