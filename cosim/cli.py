@@ -63,7 +63,7 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
         platforms = parse_platforms(args.platforms)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms)
+    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version)
     md = read_model_description(path)
     interfaces = [name for name, present in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
                   if present]
@@ -248,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build-fmu", help="write SphericalRobot.fmu (FMI 2.0, Model Exchange and Co-Simulation)")
     build.add_argument("--out", metavar="DIR", default=".", help="directory to write SphericalRobot.fmu into (default .)")
     build.add_argument("--rebuild", action="store_true", help="rebuild even if the cached FMU is current")
+    build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, help="FMI 2.0 (default) or 3.0")
     build.add_argument("--platforms", default="linux64", metavar="P,Q",
                        help="binaries to carry: linux64,win64,darwin64 (win64, darwin64 need the 'cross' extra: zig)")
     build.set_defaults(handler=_cmd_build_fmu)

@@ -22,11 +22,27 @@ FMU_FILENAME = f"{MODEL_NAME}.fmu"
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden")
 SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
                   "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
-_FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-_C_SOURCES = ("fmu_core.c", "fmi2_wrapper.c")  # hand-written, model-independent
-# FMI 2.0 platform folder -> (zig target, library suffix). linux64 is built by the system compiler.
+# Platform -> (zig target, library suffix). linux64 is built by the system compiler.
 PLATFORMS = {"linux64": ("x86_64-linux-gnu", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
              "darwin64": ("x86_64-macos", ".dylib")}
+
+
+@dataclass(frozen=True)
+class Standard:
+    """What differs between an FMI 2.0 and an FMI 3.0 build of the same model."""
+
+    version: int
+    c_sources: tuple[str, ...]  # hand-written, model-independent, in fmu/c
+    headers: tuple[str, ...]  # the standard's headers, from FMPy's copy
+    folders: dict  # platform -> binaries/ folder name the standard prescribes
+
+
+STANDARDS = {
+    2: Standard(2, ("fmu_core.c", "fmi2_wrapper.c"), ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+                {"linux64": "linux64", "win64": "win64", "darwin64": "darwin64"}),
+    3: Standard(3, ("fmu_core.c", "fmi3_wrapper.c"), ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+                {"linux64": "x86_64-linux", "win64": "x86_64-windows", "darwin64": "x86_64-darwin"}),
+}
 ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden")
 
 
@@ -72,21 +88,21 @@ def _casadi_version() -> str:
     return installed_version("casadi")
 
 
-def _inputs(flags: tuple[str, ...]) -> _Inputs:
+def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2]) -> _Inputs:
     packages = ("plant_model", "fmu")
     sources = []
     for package in packages:
         for path in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
             if path.name.endswith(".py"):
                 sources.append((f"{package}/{path.name}", path.read_bytes()))
-    wrapper = b"".join(resources.files("fmu").joinpath(f"c/{name}").read_bytes() for name in _C_SOURCES)
-    headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in _FMI_HEADERS)
+    wrapper = b"".join(resources.files("fmu").joinpath(f"c/{name}").read_bytes() for name in standard.c_sources)
+    headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in standard.headers)
     return _Inputs(tuple(sources), wrapper, headers, _casadi_version(), flags)
 
 
-def fmu_key(sanitize: bool = False) -> str:
+def fmu_key(sanitize: bool = False, fmi_version: int = 2) -> str:
     """SHA-256 over the model's and the wrapper's sources, the FMI headers, CasADi's version and the flags."""
-    inputs = _inputs(SANITIZE_FLAGS if sanitize else CFLAGS)
+    inputs = _inputs(SANITIZE_FLAGS if sanitize else CFLAGS, STANDARDS[fmi_version])
     h = hashlib.sha256()
     for name, data in inputs.python_sources + inputs.headers:
         h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
@@ -114,15 +130,15 @@ def _compiler() -> str:
     return compiler
 
 
-def _write_sources(src: Path, guid: str) -> list[str]:
+def _write_sources(src: Path, guid: str, standard: Standard) -> list[str]:
     """Generate every C source and header into src; return the names importers must compile."""
     from .codegen import generate_config_header, generate_model_functions
 
     generate_model_functions(src)
     (src / "model_config.h").write_text(generate_config_header(guid))
-    for name in _C_SOURCES:
+    for name in standard.c_sources:
         shutil.copyfile(resources.files("fmu").joinpath(f"c/{name}"), src / name)
-    for name in _FMI_HEADERS:
+    for name in standard.headers:
         shutil.copyfile(_fmi_header_dir() / name, src / name)
     (src / "all.c").write_text(
         "/* Unity build of the FMU: compile this one file (see modelDescription.xml SourceFiles). */\n"
@@ -134,7 +150,7 @@ def _write_sources(src: Path, guid: str) -> list[str]:
         '#pragma GCC diagnostic ignored "-Wunused-parameter"\n#endif\n'
         '#include "model_functions.c"\n'
         "#if defined(__GNUC__)\n#pragma GCC diagnostic pop\n#endif\n"
-        '#include "fmi2_wrapper.c"\n')
+        f'#include "{standard.c_sources[-1]}"\n')
     return ["all.c"]
 
 
@@ -161,18 +177,19 @@ def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
         shutil.copyfile(output, library)
 
 
-def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...] = ("linux64",)) -> None:
+def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...] = ("linux64",),
+           standard: Standard = STANDARDS[2]) -> None:
     from .codegen import dependency_sparsity
-    from .model_description import model_description_xml
+    from .model_description import build_description_xml, model_description_xml, model_description_xml_3
 
     guid = _guid(key)
     with tempfile.TemporaryDirectory(prefix="spherebot-fmu-") as tmp:
         root = Path(tmp)
         src = root / "sources"
         src.mkdir()
-        source_files = _write_sources(src, guid)
+        source_files = _write_sources(src, guid, standard)
         for platform in platforms:
-            binary_dir = root / "binaries" / platform
+            binary_dir = root / "binaries" / standard.folders[platform]
             binary_dir.mkdir(parents=True)
             library = binary_dir / f"{MODEL_NAME}{PLATFORMS[platform][1]}"
             if platform != "linux64":
@@ -185,8 +202,12 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
         from cosim import __version__
 
         tool = f"spherebot-cosim {__version__} (CasADi {_casadi_version()})"
-        (root / "modelDescription.xml").write_bytes(
-            model_description_xml(guid, dependency_sparsity(), tool, source_files))
+        if standard.version == 2:
+            description = model_description_xml(guid, dependency_sparsity(), tool, source_files)
+        else:
+            description = model_description_xml_3(guid, dependency_sparsity(), tool)
+            (src / "buildDescription.xml").write_bytes(build_description_xml(source_files))
+        (root / "modelDescription.xml").write_bytes(description)
         partial = target.with_name(target.name + f".{os.getpid()}.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
             for path in sorted(p for p in root.rglob("*") if p.is_file()):
@@ -198,8 +219,12 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
 
 
 def parse_platforms(text: str) -> tuple[str, ...]:
-    """'linux64,win64' -> ('linux64', 'win64'), checked; linux64 is always included (the FMU is run here)."""
-    names = [n.strip() for n in text.split(",") if n.strip()]
+    """'linux64,win64' (FMI 2.0 names) or 'x86_64-linux,x86_64-windows' (FMI 3.0 names) -> ('linux64', 'win64').
+
+    Checked; linux64 is always included (the FMU is run here).
+    """
+    aliases = {folder: platform for standard in STANDARDS.values() for platform, folder in standard.folders.items()}
+    names = [aliases.get(n.strip(), n.strip()) for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in PLATFORMS]
     if unknown or not names:
         raise ValueError(f"--platforms: {text!r} has unknown platforms {', '.join(unknown) or '(none given)'}; "
@@ -208,7 +233,7 @@ def parse_platforms(text: str) -> tuple[str, ...]:
 
 
 def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False,
-              platforms: tuple[str, ...] = ("linux64",)) -> Path:
+              platforms: tuple[str, ...] = ("linux64",), fmi_version: int = 2) -> Path:
     """Return the path of a current SphericalRobot.fmu, building it only when its sources changed.
 
     Parameters
@@ -222,14 +247,18 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
     platforms : tuple of str, optional
         FMI platform folders to carry binaries for: linux64 (system compiler), win64 and
         darwin64 (cross-compiled with zig, the `cross` extra). The GUID is the same for all.
+    fmi_version : {2, 3}, optional
+        FMI 2.0 (default) or FMI 3.0, from the same variable table and generated C.
     """
-    key = fmu_key(sanitize)
-    extra = "".join(f"-{p}" for p in platforms if p != "linux64")
+    if fmi_version not in STANDARDS:
+        raise BuildError(f"FMI version {fmi_version!r} is not supported; allowed: 2, 3")
+    key = fmu_key(sanitize, fmi_version)
+    extra = "".join(f"-{p}" for p in platforms if p != "linux64") + ("-fmi3" if fmi_version == 3 else "")
     cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}{extra}" / FMU_FILENAME
     try:
         if rebuild or not cached.is_file():
             cached.parent.mkdir(parents=True, exist_ok=True)
-            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key, tuple(platforms))
+            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key, tuple(platforms), STANDARDS[fmi_version])
         if out_dir is None:
             return cached
         out = Path(out_dir)
