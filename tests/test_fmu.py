@@ -301,8 +301,8 @@ def test_changed_model_rebuilds(fmu_cache, monkeypatch):
     key = fmu_build.fmu_key()
     original = fmu_build._inputs
 
-    def changed(flags):
-        inputs = original(flags)
+    def changed(flags, standard=fmu_build.STANDARDS[2]):
+        inputs = original(flags, standard)
         return fmu_build._Inputs(inputs.python_sources + (("plant_model/extra.py", b"# changed"),), inputs.wrapper,
                                  inputs.headers, inputs.casadi_version, inputs.flags)
 
