@@ -43,7 +43,8 @@ _STAGES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
 
 def _helper():
     """The compiled batch_step helper, built once into the FMU cache beside the FMUs."""
-    from fmu.build import BuildError, cache_directory
+    from fmu.build import cache_directory
+    from fmu.errors import BuildError
 
     source = resources.files("cosim").joinpath("c/batch_step.c").read_bytes()
     key = hashlib.sha256(source).hexdigest()[:20]

@@ -308,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.debug:
         return args.handler(args)
     from cosim.errors import ConfigurationError, FMIStatusError, RunFailed
-    from fmu.build import BuildError
+    from fmu.errors import BuildError
 
     try:
         return args.handler(args)

@@ -10,6 +10,10 @@ __all__ = ["FMU_FILENAME", "PLATFORMS", "BuildError", "build_fmu", "cache_direct
 
 
 def __getattr__(name):
+    if name == "BuildError":
+        from .errors import BuildError
+
+        return BuildError
     if name in __all__:
         from . import build
 

@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
-import uuid
-import zipfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from .errors import BuildError
 from .variables import MODEL_NAME
 
 __all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "PLATFORMS", "cache_directory", "build_fmu",
@@ -44,10 +40,6 @@ STANDARDS = {
                 {"linux64": "x86_64-linux", "win64": "x86_64-windows", "darwin64": "x86_64-darwin"}),
 }
 ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden")
-
-
-class BuildError(RuntimeError):
-    """The FMU could not be built (no compiler, a compile error, an unwritable directory)."""
 
 
 @dataclass(frozen=True)
@@ -120,10 +112,14 @@ def cache_directory() -> Path:
 
 
 def _guid(key: str) -> str:
+    import uuid
+
     return "{" + str(uuid.UUID(key[:32])) + "}"
 
 
 def _compiler() -> str:
+    import shutil
+
     compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not compiler:
         raise BuildError("no C compiler found: install gcc (e.g. 'apt-get install gcc') or set CC")
@@ -132,6 +128,8 @@ def _compiler() -> str:
 
 def _write_sources(src: Path, guid: str, standard: Standard) -> list[str]:
     """Generate every C source and header into src; return the names importers must compile."""
+    import shutil
+
     from .codegen import generate_config_header, generate_model_functions
 
     generate_model_functions(src)
@@ -166,6 +164,10 @@ def zig_command() -> list[str]:
 
 def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
     """Compile sources/all.c into `library` for an FMI platform with zig's clang."""
+    import shutil
+    import subprocess
+    import tempfile
+
     zig_target, _ = PLATFORMS[platform]
     with tempfile.TemporaryDirectory(prefix="spherebot-zig-") as tmp:
         output = Path(tmp) / library.name  # zig writes .lib/.pdb beside a DLL: keep those out of the FMU
@@ -179,6 +181,10 @@ def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
 
 def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...] = ("linux64",),
            standard: Standard = STANDARDS[2]) -> None:
+    import subprocess
+    import tempfile
+    import zipfile
+
     from .codegen import dependency_sparsity
     from .model_description import build_description_xml, model_description_xml, model_description_xml_3
 
@@ -255,6 +261,8 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
     key = fmu_key(sanitize, fmi_version)
     extra = "".join(f"-{p}" for p in platforms if p != "linux64") + ("-fmi3" if fmi_version == 3 else "")
     cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}{extra}" / FMU_FILENAME
+    import shutil
+
     try:
         if rebuild or not cached.is_file():
             cached.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,5 @@
+"""The FMU package's error, importable without loading the build machinery."""
+
+
+class BuildError(RuntimeError):
+    """The FMU could not be built (no compiler, a compile error, an unwritable directory)."""
