@@ -33,7 +33,7 @@ from controller.batch import BatchController
 
 from .errors import ConfigurationError, FMIStatusError
 from .master import COLUMNS, OMEGA_BOUND, RunResult, noise_std
-from .plant_fmu import PlantFMU
+from .plant_fmu import PlantFMU, check_fmu
 from .scenario import Scenario
 
 __all__ = ["run_batch"]
@@ -117,9 +117,10 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             damping.setdefault(int(round(t / h)), []).append((i, z))
 
     plants = []
+    unpacked = check_fmu(fmu_path)  # read and unpacked once; every instance loads the same library
     try:
         for s in scenarios:
-            plant = PlantFMU(fmu_path, "cs")
+            plant = PlantFMU(fmu_path, "cs", unpacked=unpacked)
             plants.append(plant)
             plant.initialize({**s.plant, **s.initial})
         exchange = _helper()
@@ -170,6 +171,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     finally:
         for p in plants:
             p.close()
+        shutil.rmtree(unpacked[1], ignore_errors=True)
     wall = _time.perf_counter() - started
     results = []
     held = controller.theorem1_condition_held

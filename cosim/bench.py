@@ -5,7 +5,7 @@ Rows, all on the nominal scenario with PID + FNN (15,001 sampling instants):
 FMU's doStep), (c) the controller step alone, (d) an in-process loop over the CasADi
 ODE Function (no FMU), (e) a compiled lower bound: plant and controller generated to C
 by CasADi and looped in C, (f) the plain NumPy loop of benchmarks/numpy_loop.py; then
-(g) a batch of 64 runs stepped in lockstep, per run; then whole processes:
+(g) a batch of 128 runs stepped in lockstep, per run; then whole processes:
 `spherebot simulate` and the NumPy script, and the start-up of `spherebot simulate` (a
 one-step scenario).
 """
@@ -49,6 +49,25 @@ def _controller_alone(steps):
             tau = step(1.0 if k < 5000 else 2.0, omega, 1e-3)[0]
             omega += 1e-3 * (tau - 0.2 * omega) / 0.3  # a first-order stand-in for the plant
         return omega
+
+    return go
+
+
+def _numpy_controller_alone(steps):
+    """The same controller on NumPy arrays (the batch controller with one run): what plain floats save."""
+    import numpy as np
+
+    from controller.batch import BatchController
+    from cosim.scenario import load_scenario
+
+    def go():
+        ctrl = BatchController([load_scenario("nominal").controller_config("pid-fnn")])
+        omega = np.zeros(1)
+        one, two = np.ones(1), np.full(1, 2.0)
+        for k in range(steps):
+            tau = ctrl.step(one if k < 5000 else two, omega, 1e-3)[0]
+            omega = omega + 1e-3 * (tau - 0.2 * omega) / 0.3
+        return float(omega[0])
 
     return go
 
@@ -222,6 +241,8 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     rows["(b) CS master, fmi2DoStep"] = t / steps
     t, _ = _best(_controller_alone(steps), repeats)
     rows["(c) controller step alone"] = t / steps
+    t, _ = _best(_numpy_controller_alone(steps), 1)
+    rows["(c2) the same controller on NumPy arrays"] = t / steps
     t, casadi_omega = _best(_casadi_loop(steps), 1)
     rows["(d) loop over the CasADi ODE Function"] = t / steps
     go, tmp = _compiled_lower_bound(steps)
@@ -234,7 +255,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
 
     from cosim.batch import run_batch
 
-    batch_size = 64
+    batch_size = 128
     batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
     t, _ = _best(lambda: run_batch(batch, "pid-fnn", fmu_path), repeats)
     rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"] = t / steps / batch_size

@@ -61,6 +61,26 @@ def safe_extract(path: Path, target: Path) -> None:
                     dst.write(block)
 
 
+def unpack_fmu(path: Path) -> str:
+    """A fresh temporary folder with the FMU safely unpacked into it."""
+    folder = tempfile.mkdtemp(prefix="spherebot-run-")
+    try:
+        safe_extract(Path(path), Path(folder))
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise FMUError(f"{path}: cannot be unpacked ({exc})") from None
+    except FMUError:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    return folder
+
+
+def check_fmu(path) -> tuple:
+    """(model_description, folder): the FMU checked as `PlantFMU` checks it, and unpacked once."""
+    md = _read_model_description(Path(path))
+    return md, unpack_fmu(Path(path))
+
+
 def _read_model_description(path: Path):
     from fmpy import read_model_description
 
@@ -105,10 +125,13 @@ class PlantFMU:
         controlled, restarted at every sampling instant because the held input jumps there).
     relative_tolerance : float, optional
         CVode's relative tolerance (default 1e-10).
+    unpacked : tuple, optional
+        ``(model_description, folder)`` of an FMU already checked and unpacked by
+        `unpack_fmu`, shared by many instances (a batch); the caller removes the folder.
     """
 
     def __init__(self, path, mode: str = "me", substeps: int = 1, solver: str = "rk4",
-                 relative_tolerance: float = 1e-10):
+                 relative_tolerance: float = 1e-10, unpacked=None):
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
         self.path = Path(path)
@@ -117,7 +140,7 @@ class PlantFMU:
         self.solver = solver
         self.relative_tolerance = relative_tolerance
         self._cvode = None
-        md = _read_model_description(self.path)
+        md = unpacked[0] if unpacked else _read_model_description(self.path)
         names = {v.name for v in md.modelVariables}
         missing = [n for n in REQUIRED_VARIABLES if n not in names]
         if missing:
@@ -129,15 +152,10 @@ class PlantFMU:
         self.model_description = md
         self.guid = md.guid
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self._unzipdir = tempfile.mkdtemp(prefix="spherebot-run-")
-        try:
-            safe_extract(self.path, Path(self._unzipdir))
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:
-            self.close()
-            raise FMUError(f"{self.path}: cannot be unpacked ({exc})") from None
-        except FMUError:
-            self.close()
-            raise
+        if unpacked:
+            self._unzipdir, self._owns_unzipdir = unpacked[1], False
+        else:
+            self._unzipdir, self._owns_unzipdir = unpack_fmu(self.path), True
         cls = FMU2Model if mode == "me" else FMU2Slave
         try:
             self.fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, modelIdentifier=interface.modelIdentifier,
@@ -338,9 +356,9 @@ class PlantFMU:
             except Exception:
                 pass
             self.fmu = None
-        if getattr(self, "_unzipdir", None):
+        if getattr(self, "_unzipdir", None) and getattr(self, "_owns_unzipdir", True):
             shutil.rmtree(self._unzipdir, ignore_errors=True)
-            self._unzipdir = None
+        self._unzipdir = None
 
     def __enter__(self):
         return self

@@ -72,8 +72,9 @@ struct Instance {
     Snapshot s;
     double dx[NX];
     double y[NY];
-    int dirty_dx; /* dx out of date */
-    int dirty_y;  /* y out of date */
+    int dirty_dx;    /* dx out of date */
+    int dirty_y;     /* y out of date */
+    int dirty_valid; /* the current state's validity not yet checked */
     int is_cs;
     int logging_on;
     char *name;
@@ -178,13 +179,14 @@ static int derivatives_at(Instance *inst, const char *function, const double *x,
     return ST_OK;
 }
 
-static void mark_dirty(Instance *inst) { inst->dirty_dx = inst->dirty_y = 1; }
+static void mark_dirty(Instance *inst) { inst->dirty_dx = inst->dirty_y = inst->dirty_valid = 1; }
 
 /* Bring dx (or, with outputs, y) up to date with the current state, inputs and parameters. */
 static int update(Instance *inst, const char *function, int outputs) {
     int status;
-    if (inst->dirty_dx && inst->dirty_y) { /* the state changed: is it physical? */
+    if (inst->dirty_valid) { /* the state changed: is it physical? */
         if ((status = check_validity(inst, function, inst->s.x)) != ST_OK) return status;
+        inst->dirty_valid = 0;
     }
     if (inst->dirty_dx && !outputs) {
         if ((status = derivatives_at(inst, function, inst->s.x, inst->s.u, inst->dx)) != ST_OK) return status;
@@ -656,11 +658,12 @@ static int core_get_nominals(Instance *inst, const char *function, double nomina
 
 /* ---- Co-Simulation: fixed-step RK4, input held over the step ---- */
 
-static int rk4_step(Instance *inst, const char *function, double h, double *x) {
+static int rk4_step(Instance *inst, const char *function, double h, double *x, int checked) {
     double k1[NX], k2[NX], k3[NX], k4[NX], xt[NX];
     int i, status;
-    /* Physical at the step's start; the stages' states are checked for finite derivatives. */
-    if ((status = check_validity(inst, function, x)) != ST_OK) return status;
+    /* Physical at the step's start (unless already checked); the stages' states are checked
+     * for finite derivatives. */
+    if (!checked && (status = check_validity(inst, function, x)) != ST_OK) return status;
     if ((status = derivatives_at(inst, function, x, inst->s.u, k1)) != ST_OK) return status;
     for (i = 0; i < NX; i++) xt[i] = x[i] + 0.5 * h * k1[i];
     if ((status = derivatives_at(inst, function, xt, inst->s.u, k2)) != ST_OK) return status;
@@ -697,7 +700,7 @@ static int core_do_step(Instance *inst, const char *function, double t, double h
     sub_step = h / (double)n;
     memcpy(x, inst->s.x, sizeof x);
     for (k = 0; k < n; k++) {
-        status = rk4_step(inst, function, sub_step, x);
+        status = rk4_step(inst, function, sub_step, x, k == 0 && !inst->dirty_valid);
         if (status == ST_OK && !all_finite(x, NX)) {
             LOG_DISCARD(inst, "%s: the state became non-finite", function);
             status = ST_DISCARD;
