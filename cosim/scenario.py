@@ -3,7 +3,7 @@
 A scenario file has these sections (all but [simulation] and [reference] optional):
 
     [simulation]  stop_time [s] (> 0), step [s] (> 0, the sampling period)
-    [plant]       any FMU parameter: M_s, m_p, R, l, g, I_s, I_p, zeta, solver_step
+    [plant]       any FMU parameter: M_s, m_p, R, l, g, I_s, I_p, zeta, solver_step, solver_tolerance
     [initial]     initial state: theta, alpha [rad], theta_dot, alpha_dot [rad/s]
     [reference]   steps = [[t, omega_d], ...]: piecewise-constant omega_d [rad/s] from t [s] on; first t = 0
     [damping]     steps = [[t, zeta], ...]: zeta [N.m.s/rad] changes at t [s] (before the first: plant.zeta)
@@ -33,7 +33,7 @@ STATE_KEYS = ("theta", "alpha", "theta_dot", "alpha_dot")
 _CONTROLLER_KEYS = tuple(f.name for f in fields(ControllerConfig) if f.name != "kind")
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "simulation": ("stop_time", "step"),
-    "plant": PARAMETER_NAMES + ("solver_step",),
+    "plant": PARAMETER_NAMES + ("solver_step", "solver_tolerance"),
     "initial": STATE_KEYS,
     "reference": ("steps",),
     "damping": ("steps",),
@@ -187,7 +187,8 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
 
     plant = {}
     for key, value in data.get("plant", {}).items():
-        plant[key] = r.real("plant", key, value, "a number > 0" if key == "solver_step" else "a finite number")
+        rule = {"solver_step": "a number > 0", "solver_tolerance": "a number >= 0"}.get(key, "a finite number")
+        plant[key] = r.real("plant", key, value, rule)
     try:
         RobotParameters(**{k: v for k, v in plant.items() if k in PARAMETER_NAMES})
     except ParameterError as exc:

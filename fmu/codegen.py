@@ -106,6 +106,7 @@ def generate_config_header(guid: str) -> str:
         f"#define NY {len(OUTPUTS)}",
         f"#define N_VARIABLES {len(VARIABLES)}",
         f"#define SOLVER_STEP_INDEX {BY_NAME['solver_step'].index}",
+        f"#define SOLVER_TOLERANCE_INDEX {BY_NAME['solver_tolerance'].index}",
         f"#define JAC_ROWS {n_rows}",
         f"#define JAC_COLS {n_cols}",
         *(f"#define CASADI_{k.upper()} {v}" for k, v in sizes.items()),

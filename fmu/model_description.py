@@ -22,6 +22,7 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "s": {"s": 1},
     "J": {"kg": 1, "m": 2, "s": -2},
+    "1": {},
 }
 
 

@@ -89,9 +89,14 @@ def _build_table() -> tuple[Variable, ...]:
         unit, desc = _OUTPUT_INFO[name]
         add(name=name, kind="output", index=i, causality="output", variability="continuous", initial="calculated",
             start=None, unit=unit, description=desc)
-    # Last, so that every other value reference stays as it was before FMI 3.0 asked for it.
+    # Appended, so that every earlier value reference stays what it was.
     add(name="time", kind="independent", index=0, causality="independent", variability="continuous", initial=None,
         start=None, unit="s", description="simulation time (read only)")
+    add(name="solver_tolerance", kind="parameter", index=len(PARAMETER_NAMES) + 1, causality="parameter",
+        variability="fixed", initial="exact", start=0.0, unit="1",
+        description="Co-Simulation only: 0 for fixed-step RK4 at solver_step; > 0 for error-controlled "
+                    "Dormand-Prince 5(4) with this relative and absolute tolerance, first trial step solver_step",
+        minimum="non-negative")
     return tuple(rows)
 
 

@@ -145,6 +145,7 @@ def casadi_reference(eom, times):
     return np.array(out)
 
 
+@pytest.mark.casadi_plugins
 def test_model_exchange_and_co_simulation_agree_with_casadi(fmu_path, eom):
     me_result = simulate_fmu(fmu_path, fmi_type="ModelExchange", stop_time=3.0, input=torque_input(),
                              output=["theta_dot"], relative_tolerance=1e-11, output_interval=0.05)
@@ -308,3 +309,17 @@ def test_changed_model_rebuilds(fmu_cache, monkeypatch):
 
     monkeypatch.setattr(fmu_build, "_inputs", changed)
     assert fmu_build.fmu_key() != key
+
+
+@pytest.mark.casadi_plugins
+def test_error_controlled_co_simulation_meets_its_tolerance(fmu_path, eom):
+    """solver_tolerance > 0: Dormand-Prince 5(4) inside each doStep; accurate at communication steps of 50 ms."""
+    common = dict(fmi_type="CoSimulation", stop_time=3.0, input=torque_input(), output=["theta_dot"],
+                  output_interval=0.05)
+    adaptive = simulate_fmu(fmu_path, start_values={"solver_tolerance": 1e-10, "solver_step": 0.05}, **common)
+    coarse = simulate_fmu(fmu_path, start_values={"solver_step": 0.05}, **common)
+    reference = casadi_reference(eom, adaptive["time"])
+    adaptive_error = np.max(np.abs(adaptive["theta_dot"] - reference))
+    coarse_error = np.max(np.abs(coarse["theta_dot"] - reference))
+    assert adaptive_error <= 1e-7
+    assert coarse_error > 10 * adaptive_error  # fixed RK4 at the same first step is much worse

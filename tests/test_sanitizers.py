@@ -22,8 +22,8 @@ def test_fmu_suite_under_address_and_undefined_behaviour_sanitizers(fmu_cache, t
     """Runs tests/test_fmu.py in a child process with libasan preloaded.
 
     CasADi's plugins are dlopen'ed with RTLD_DEEPBIND, which the sanitizer runtime refuses,
-    so the sanitized FMU is built here, in the parent, and the child skips the one test that
-    integrates with CasADi's CVODES plugin (its FMU side is covered by the simulate test).
+    so the sanitized FMU is built here, in the parent, and the child leaves out the tests marked
+    `casadi_plugins` (their FMU side is covered by the simulate tests).
     """
     from fmu import build_fmu
 
@@ -33,7 +33,7 @@ def test_fmu_suite_under_address_and_undefined_behaviour_sanitizers(fmu_cache, t
                # Python itself is not instrumented and keeps memory until exit: leaks are not ours to judge here.
                ASAN_OPTIONS="detect_leaks=0:abort_on_error=1", UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-x",
-                           str(ROOT / "tests" / "test_fmu.py"), "-k", "not rebuilds and not agree_with_casadi"],
+                           str(ROOT / "tests" / "test_fmu.py"), "-k", "not rebuilds", "-m", "not casadi_plugins"],
                           capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
     report = done.stdout[-3000:] + done.stderr[-3000:]
     assert done.returncode == 0, report

@@ -675,6 +675,71 @@ static int rk4_step(Instance *inst, const char *function, double h, double *x, i
     return ST_OK;
 }
 
+/* One Dormand-Prince 5(4) trial step of size dt from x: x5 the 5th-order result, *error the
+ * mixed-tolerance norm of the embedded error estimate (<= 1: acceptable). */
+static int dopri_trial(Instance *inst, const char *function, double dt, const double *x, double *x5, double tol,
+                       double *error) {
+    static const double a21 = 1.0 / 5, a31 = 3.0 / 40, a32 = 9.0 / 40, a41 = 44.0 / 45, a42 = -56.0 / 15,
+                        a43 = 32.0 / 9, a51 = 19372.0 / 6561, a52 = -25360.0 / 2187, a53 = 64448.0 / 6561,
+                        a54 = -212.0 / 729, a61 = 9017.0 / 3168, a62 = -355.0 / 33, a63 = 46732.0 / 5247,
+                        a64 = 49.0 / 176, a65 = -5103.0 / 18656, b1 = 35.0 / 384, b3 = 500.0 / 1113,
+                        b4 = 125.0 / 192, b5 = -2187.0 / 6784, b6 = 11.0 / 84, e1 = 71.0 / 57600,
+                        e3 = -71.0 / 16695, e4 = 71.0 / 1920, e5 = -17253.0 / 339200, e6 = 22.0 / 525,
+                        e7 = -1.0 / 40;
+    double k1[NX], k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], k7[NX], xt[NX];
+    int i, status;
+    if ((status = derivatives_at(inst, function, x, inst->s.u, k1)) != ST_OK) return status;
+    for (i = 0; i < NX; i++) xt[i] = x[i] + dt * a21 * k1[i];
+    if ((status = derivatives_at(inst, function, xt, inst->s.u, k2)) != ST_OK) return status;
+    for (i = 0; i < NX; i++) xt[i] = x[i] + dt * (a31 * k1[i] + a32 * k2[i]);
+    if ((status = derivatives_at(inst, function, xt, inst->s.u, k3)) != ST_OK) return status;
+    for (i = 0; i < NX; i++) xt[i] = x[i] + dt * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]);
+    if ((status = derivatives_at(inst, function, xt, inst->s.u, k4)) != ST_OK) return status;
+    for (i = 0; i < NX; i++) xt[i] = x[i] + dt * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]);
+    if ((status = derivatives_at(inst, function, xt, inst->s.u, k5)) != ST_OK) return status;
+    for (i = 0; i < NX; i++) xt[i] = x[i] + dt * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i]);
+    if ((status = derivatives_at(inst, function, xt, inst->s.u, k6)) != ST_OK) return status;
+    for (i = 0; i < NX; i++) x5[i] = x[i] + dt * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i] + b6 * k6[i]);
+    if ((status = derivatives_at(inst, function, x5, inst->s.u, k7)) != ST_OK) return status;
+    *error = 0.0;
+    for (i = 0; i < NX; i++) {
+        const double estimate = dt * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]);
+        const double scale = tol * (1.0 + fmax(fabs(x[i]), fabs(x5[i])));
+        *error = fmax(*error, fabs(estimate) / scale);
+    }
+    if (!isfinite(*error)) *error = INFINITY;
+    return ST_OK;
+}
+
+/* Error-controlled integration over h: Dormand-Prince 5(4), landing exactly on t + h. */
+static int adaptive_step(Instance *inst, const char *function, double h, double *x, double tol) {
+    double done = 0.0, dt = fmin(inst->s.p[SOLVER_STEP_INDEX], h), x5[NX], error, factor;
+    long attempts = 0;
+    int status;
+    if ((status = check_validity(inst, function, x)) != ST_OK) return status;
+    while (done < h) {
+        if (++attempts > MAX_INTERNAL_STEPS) {
+            LOG_DISCARD(inst, "%s: more than 1e6 trial steps for a step of %g s at tolerance %g", function, h, tol);
+            return ST_DISCARD;
+        }
+        if (done + dt > h) dt = h - done;
+        if ((status = dopri_trial(inst, function, dt, x, x5, tol, &error)) != ST_OK) return status;
+        factor = error > 0.0 ? 0.9 * pow(error, -0.2) : 5.0;
+        if (error <= 1.0) {
+            memcpy(x, x5, sizeof x5);
+            done += dt;
+            dt *= fmin(5.0, fmax(0.2, factor));
+        } else {
+            dt *= fmax(0.2, fmin(1.0, factor));
+        }
+        if (!(dt > 1e-14 * fmax(1.0, h))) {
+            LOG_DISCARD(inst, "%s: the error-controlled step fell below %g s", function, 1e-14 * fmax(1.0, h));
+            return ST_DISCARD;
+        }
+    }
+    return ST_OK;
+}
+
 static int core_do_step(Instance *inst, const char *function, double t, double h) {
     double x[NX];
     double sub_step, steps;
@@ -689,6 +754,19 @@ static int core_do_step(Instance *inst, const char *function, double t, double h
         LOG_ERROR(inst, "%s: communication point %.17g does not match the FMU's time %.17g", function, t,
                   inst->s.time);
         return ST_ERROR;
+    }
+    if (inst->s.p[SOLVER_TOLERANCE_INDEX] > 0.0) {
+        memcpy(x, inst->s.x, sizeof x);
+        status = adaptive_step(inst, function, h, x, inst->s.p[SOLVER_TOLERANCE_INDEX]);
+        if (status == ST_OK && !all_finite(x, NX)) {
+            LOG_DISCARD(inst, "%s: the state became non-finite", function);
+            status = ST_DISCARD;
+        }
+        if (status != ST_OK) return status; /* the FMU keeps its state at the communication point */
+        memcpy(inst->s.x, x, sizeof x);
+        inst->s.time = t + h;
+        mark_dirty(inst);
+        return ST_OK;
     }
     steps = ceil(h / inst->s.p[SOLVER_STEP_INDEX] - 1e-9);
     if (!(steps <= MAX_INTERNAL_STEPS)) {
