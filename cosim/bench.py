@@ -12,10 +12,8 @@ one-step scenario).
 
 from __future__ import annotations
 
-import math
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile

@@ -14,7 +14,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from controller import make_controller
-from fmu.variables import BY_NAME
 
 from .errors import FMIStatusError, SimulationDiverged
 from .plant_fmu import PlantFMU

@@ -8,7 +8,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from fmu.variables import BY_NAME, INPUTS, OUTPUT_NAMES, PARAMETERS, STATES
+from fmu.variables import INPUTS, OUTPUT_NAMES, PARAMETERS, STATES
 
 from .errors import FMIStatusError, FMUError
 

@@ -3,7 +3,6 @@ stderr naming file, key, value and what is allowed, no traceback, and no output 
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 import zipfile

@@ -5,11 +5,8 @@ into its cache.
 """
 
 import re
-import shutil
 import struct
-import tempfile
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from tests.make_reference_runs import OUT, sampled_rows
 from cosim.master import COLUMNS
