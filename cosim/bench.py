@@ -258,8 +258,8 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     t, _ = _best(lambda: run_batch(batch, "pid-fnn", fmu_path), repeats)
     rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"] = t / steps / batch_size
     numpy_process = _process([sys.executable, str(NUMPY_LOOP)], repeats)
-    numpy_loop_time = float(subprocess.run([sys.executable, str(NUMPY_LOOP)], capture_output=True, text=True,
-                                           check=True).stdout.split(",")[-1].split()[0])
+    numpy_loop_time = min(float(subprocess.run([sys.executable, str(NUMPY_LOOP)], capture_output=True, text=True,
+                                               check=True).stdout.split(",")[-1].split()[0]) for _ in range(repeats))
     rows["(f) plain NumPy loop"] = numpy_loop_time / steps
 
     env = dict(os.environ)
