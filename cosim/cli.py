@@ -22,7 +22,7 @@ def _version() -> str:
 def _cmd_derive(args: argparse.Namespace) -> int:
     from plant_model import equations
     from plant_model.printing import to_latex, to_text
-    from plant_model.verification import compare_with_paper
+    from plant_model.verification import compare_symbolically, compare_with_paper
 
     eom = equations()
     render = to_latex if args.latex else to_text
@@ -41,7 +41,12 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     if not args.check:
         return 0
     result = compare_with_paper(eom, points=args.points, seed=args.seed)
-    ok = result.worst_overall <= CHECK_TOLERANCE
+    symbolic = compare_symbolically(eom)
+    different = [name for name, same in symbolic.items() if not same]
+    print(f"symbolic comparison with the paper's printed forms: "
+          f"{'all 8 terms identical' if not different else 'different: ' + ', '.join(different)}",
+          file=sys.stdout if not different else sys.stderr)
+    ok = result.worst_overall <= CHECK_TOLERANCE and not different
     detail = ", ".join(f"{k} {v:.3e}" for k, v in result.worst.items())
     stream = sys.stdout if ok else sys.stderr
     print(f"check against the paper's printed M, C, G at {result.points} random states and parameter sets: "
@@ -321,6 +326,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("spherebot: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`): not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except Exception as exc:  # a bug of ours: one line, and the traceback with --debug
         print(f"spherebot: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)",
               file=sys.stderr)

@@ -1,16 +1,22 @@
-"""Render derived CasADi SX expressions as plain text or LaTeX.
+"""Render derived CasADi SX expressions as plain text or LaTeX, in the paper's symbols.
 
-CasADi prints SX with shared sub-expressions (@1, @2, ...) and its own operator
-names; engineers reading the derivation want infix formulas in the paper's symbols.
+CasADi's own printing shows the raw automatic-differentiation graph. For reading the
+derivation next to the paper, `canonical` expands an expression into a sum of products
+with exact rational coefficients, merges like terms, and applies sin(u)^2 + cos(u)^2 = 1,
+which turns the derived M, C and G into the paper's printed forms (C11 comes out with
+(alpha_dot - theta_dot)^2 expanded). `to_sx` rebuilds an expression from that form, so the
+tests can check that nothing was lost.
 """
 
 from __future__ import annotations
+
+from fractions import Fraction
 
 import casadi as ca
 
 from .parameters import PARAMETER_NAMES
 
-__all__ = ["symbol_names", "to_text", "to_latex"]
+__all__ = ["canonical", "to_sx", "to_text", "to_latex", "symbol_names"]
 
 _LATEX_PARAMS = {"M_s": "M_s", "m_p": "m_p", "R": "R", "l": "l", "g": "g", "I_s": "I_s", "I_p": "I_p", "zeta": r"\zeta"}
 
@@ -26,62 +32,170 @@ def symbol_names(latex: bool = False) -> dict[str, str]:
     return names
 
 
-# Binding strength: higher binds tighter.
-_PREC = {"add": 1, "neg": 2, "mul": 3, "pow": 4, "atom": 5}
+# A polynomial is {monomial: coefficient}; a monomial is a sorted tuple of (factor, power);
+# a factor is ("sym", name) or ("fn", "sin"|"cos", polynomial as a sorted tuple of items).
 
 
-def _render(e: ca.SX, names: dict[str, str], latex: bool) -> tuple[str, int]:
+def _number(value: float):
+    exact = Fraction(value).limit_denominator(10**6)
+    return exact if abs(float(exact) - value) <= 1e-15 * max(1.0, abs(value)) else value
+
+
+def _key(factor_powers: dict) -> tuple:
+    return tuple(sorted(factor_powers.items(), key=lambda item: repr(item[0])))
+
+
+def _add(a: dict, b: dict, sign: int = 1) -> dict:
+    out = dict(a)
+    for monomial, c in b.items():
+        out[monomial] = out.get(monomial, 0) + sign * c
+        if out[monomial] == 0:
+            del out[monomial]
+    return out
+
+
+def _multiply(a: dict, b: dict) -> dict:
+    out = {}
+    for m1, c1 in a.items():
+        for m2, c2 in b.items():
+            powers = dict(m1)
+            for factor, power in m2:
+                powers[factor] = powers.get(factor, 0) + power
+                if powers[factor] == 0:
+                    del powers[factor]
+            monomial = _key(powers)
+            out[monomial] = out.get(monomial, 0) + c1 * c2
+            if out[monomial] == 0:
+                del out[monomial]
+    return out
+
+
+def _freeze(p: dict) -> tuple:
+    return tuple(sorted(p.items(), key=repr))
+
+
+def _convert(e: ca.SX) -> dict:
     if e.is_symbolic():
-        return names.get(e.name(), e.name()), _PREC["atom"]
+        return {((("sym", e.name()), 1),): 1}
     if e.is_constant():
-        v = float(e)
-        text = f"{v:g}"
-        return text, (_PREC["atom"] if v >= 0 else _PREC["neg"])
+        value = _number(float(e))
+        return {(): value} if value != 0 else {}
     op = e.op()
-
-    def arg(i: int, min_prec: int) -> str:
-        s, prec = _render(e.dep(i), names, latex)
-        if prec < min_prec:
-            return (r"\left(" + s + r"\right)") if latex else f"({s})"
-        return s
-
     if op == ca.OP_ADD:
-        return f"{arg(0, 1)} + {arg(1, 1)}", _PREC["add"]
+        return _add(_convert(e.dep(0)), _convert(e.dep(1)))
     if op == ca.OP_SUB:
-        return f"{arg(0, 1)} - {arg(1, 2)}", _PREC["add"]
+        return _add(_convert(e.dep(0)), _convert(e.dep(1)), -1)
     if op == ca.OP_NEG:
-        return f"-{arg(0, 3)}", _PREC["neg"]
+        return {m: -c for m, c in _convert(e.dep(0)).items()}
     if op == ca.OP_MUL:
-        sep = r" \, " if latex else "*"
-        return f"{arg(0, 3)}{sep}{arg(1, 4)}", _PREC["mul"]
+        return _multiply(_convert(e.dep(0)), _convert(e.dep(1)))
     if op == ca.OP_TWICE:
-        sep = r" \, " if latex else "*"
-        return f"2{sep}{arg(0, 4)}", _PREC["mul"]
-    if op == ca.OP_DIV:
-        if latex:
-            return rf"\frac{{{arg(0, 0)}}}{{{arg(1, 0)}}}", _PREC["atom"]
-        return f"{arg(0, 3)}/{arg(1, 4)}", _PREC["mul"]
+        return {m: 2 * c for m, c in _convert(e.dep(0)).items()}
     if op == ca.OP_SQ:
-        return (f"{arg(0, 5)}^2" if latex else f"{arg(0, 5)}**2"), _PREC["pow"]
-    if op in (ca.OP_POW, ca.OP_CONSTPOW):
-        if latex:
-            return f"{arg(0, 5)}^{{{arg(1, 0)}}}", _PREC["pow"]
-        return f"{arg(0, 5)}**{arg(1, 5)}", _PREC["pow"]
-    funcs = {ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_SQRT: "sqrt", ca.OP_EXP: "exp", ca.OP_INV: "inv"}
-    if op in funcs:
-        inner, _ = _render(e.dep(0), names, latex)
-        if latex:
-            return rf"\{funcs[op]}\left({inner}\right)", _PREC["atom"]
-        return f"{funcs[op]}({inner})", _PREC["atom"]
-    # Any other operation: fall back to CasADi's own printing of the node.
-    return str(e), _PREC["atom"]
+        inner = _convert(e.dep(0))
+        return _multiply(inner, inner)
+    if op in (ca.OP_SIN, ca.OP_COS):
+        return {((("fn", "sin" if op == ca.OP_SIN else "cos", _freeze(_convert(e.dep(0)))), 1),): 1}
+    if op == ca.OP_DIV:
+        denominator = _convert(e.dep(1))
+        if len(denominator) == 1:
+            ((monomial, c),) = denominator.items()
+            return _multiply(_convert(e.dep(0)), {tuple((f, -p) for f, p in monomial): 1 / Fraction(c)
+                                                  if isinstance(c, (int, Fraction)) else 1 / c})
+    raise ValueError(f"no canonical form for CasADi operation {op}")
+
+
+def _pythagoras(p: dict) -> dict:
+    """c X sin(u)^2 + c X cos(u)^2 -> c X, until no pair is left."""
+    p = dict(p)
+    changed = True
+    while changed:
+        changed = False
+        for monomial, c in list(p.items()):
+            powers = dict(monomial)
+            for factor, power in powers.items():
+                if factor[0] == "fn" and factor[1] == "sin" and power == 2:
+                    partner = dict(powers)
+                    del partner[factor]
+                    rest = _key(partner)
+                    partner[("fn", "cos", factor[2])] = 2
+                    partner = _key(partner)
+                    if p.get(partner) == c:
+                        del p[monomial], p[partner]
+                        p[rest] = p.get(rest, 0) + c
+                        if p[rest] == 0:
+                            del p[rest]
+                        changed = True
+                        break
+            if changed:
+                break
+    return p
+
+
+def canonical(e: ca.SX) -> dict:
+    """The expanded sum-of-products form of a scalar SX expression (see the module docstring)."""
+    return _pythagoras(_convert(e))
+
+
+def to_sx(p: dict, symbols: dict[str, ca.SX]) -> ca.SX:
+    """Rebuild an SX expression from a canonical form; `symbols` maps CasADi names to symbols."""
+    total = ca.SX(0)
+    for monomial, c in p.items():
+        term = ca.SX(float(c))
+        for factor, power in monomial:
+            if factor[0] == "sym":
+                base = symbols[factor[1]]
+            else:
+                argument = to_sx(dict(factor[2]), symbols)
+                base = ca.sin(argument) if factor[1] == "sin" else ca.cos(argument)
+            term = term * base**power
+        total = total + term
+    return total
+
+
+def _factor_order(item):
+    """Parameters first (in PARAMETER_NAMES order), then sin/cos, then coordinates and rates."""
+    factor, _ = item
+    if factor[0] == "sym" and factor[1].startswith("p_"):
+        return (0, int(factor[1][2:]), "")
+    if factor[0] == "fn":
+        return (1, 0, repr(factor))
+    return (2, 0, factor[1])
+
+
+def _render(p: dict, names: dict[str, str], latex: bool) -> str:
+    if not p:
+        return "0"
+    terms = sorted(p.items(), key=lambda mc: (mc[1] < 0, [_factor_order(f) for f in mc[0]]))
+    pieces = []
+    for i, (monomial, c) in enumerate(terms):
+        factors = []
+        for factor, power in sorted(monomial, key=_factor_order):
+            if factor[0] == "sym":
+                text = names.get(factor[1], factor[1])
+            else:
+                inner = _render(dict(factor[2]), names, latex)
+                text = rf"\{factor[1]}\left({inner}\right)" if latex else f"{factor[1]}({inner})"
+            if power != 1:
+                text = f"{text}^{{{power}}}" if latex else f"{text}**{power}"
+            factors.append(text)
+        magnitude = abs(c)
+        if magnitude != 1 or not factors:
+            number = str(magnitude) if isinstance(magnitude, (int, Fraction)) else f"{magnitude:.17g}"
+            if latex and isinstance(magnitude, Fraction) and magnitude.denominator != 1:
+                number = rf"\frac{{{magnitude.numerator}}}{{{magnitude.denominator}}}"
+            factors.insert(0, number)
+        body = (r" \, " if latex else "*").join(factors)
+        sign = "-" if c < 0 else "+"
+        pieces.append((f"-{body}" if sign == "-" else body) if i == 0 else f" {sign} {body}")
+    return "".join(pieces)
 
 
 def to_text(e: ca.SX) -> str:
-    """Infix text of a scalar SX expression in the paper's symbol names."""
-    return _render(ca.simplify(e), symbol_names(), latex=False)[0]
+    """Infix text of a scalar SX expression in the paper's symbol names, in canonical form."""
+    return _render(canonical(e), symbol_names(), latex=False)
 
 
 def to_latex(e: ca.SX) -> str:
-    """LaTeX of a scalar SX expression in the paper's symbols."""
-    return _render(ca.simplify(e), symbol_names(latex=True), latex=True)[0]
+    """LaTeX of a scalar SX expression in the paper's symbols, in canonical form."""
+    return _render(canonical(e), symbol_names(latex=True), latex=True)

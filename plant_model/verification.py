@@ -50,3 +50,29 @@ def compare_with_paper(eom: EquationsOfMotion, points: int = 1000, seed: int = 0
         worst["C"] = max(worst["C"], relative_error(np.array(eom.C(q, qd, pv)), paper.printed_C(q, qd, p)))
         worst["G"] = max(worst["G"], relative_error(np.array(eom.G(q, pv)), paper.printed_G(q, p)))
     return Comparison(points=points, worst=worst)
+
+
+def compare_symbolically(eom: EquationsOfMotion) -> dict[str, bool]:
+    """Each derived term against the printed one in canonical form (see `printing.canonical`).
+
+    True means the two expressions are the same sum of products with the same exact
+    coefficients, once sin^2 + cos^2 = 1 is applied: equal for every state and parameter set.
+    """
+    from types import SimpleNamespace
+
+    import casadi as ca
+
+    from .printing import canonical
+
+    q, qd, p = eom.symbols["q"], eom.symbols["qd"], eom.symbols["p"]
+    symbolic = SimpleNamespace(**{name: p[i] for i, name in enumerate(PARAMETER_NAMES)})
+    qs, qds = [q[0], q[1]], [qd[0], qd[1]]
+    printed_M = paper.printed_M(qs, symbolic, lib=ca)
+    printed_C = paper.printed_C(qs, qds, symbolic, lib=ca)
+    printed_G = paper.printed_G(qs, symbolic, lib=ca)
+    M, C, G = eom.symbols["M"], eom.symbols["C"], eom.symbols["G"]
+    pairs = {"M11": (M[0, 0], printed_M[0][0]), "M12": (M[0, 1], printed_M[0][1]),
+             "M21": (M[1, 0], printed_M[1][0]), "M22": (M[1, 1], printed_M[1][1]),
+             "C11": (C[0], printed_C[0]), "C21": (C[1], printed_C[1]),
+             "G11": (G[0], printed_G[0]), "G21": (G[1], printed_G[1])}
+    return {name: canonical(derived) == canonical(printed) for name, (derived, printed) in pairs.items()}

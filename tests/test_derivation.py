@@ -168,3 +168,40 @@ def test_default_pendulum_inertia_keeps_the_papers_PD_gains_stable(eom):
 def test_small_pendulum_inertia_destabilises_the_papers_PD_gains(eom):
     # The reason for the I_p default: below about 0.002 kg.m^2 the derivative loop is unstable.
     assert pd_run(eom, RobotParameters(I_p=0.001)) > 10.0
+
+
+def test_derived_terms_are_symbolically_the_printed_forms(eom):
+    """Exact, not sampled: the same sum of products with the same rational coefficients."""
+    from plant_model.verification import compare_symbolically
+
+    assert compare_symbolically(eom) == {name: True for name in
+                                         ("M11", "M12", "M21", "M22", "C11", "C21", "G11", "G21")}
+    # C21 is exactly zeta * alpha_dot: no Coriolis term, symbolically
+    from plant_model.printing import canonical
+
+    assert canonical(eom.symbols["C"][1]) == {((("sym", "p_7"), 1), (("sym", "qd_1"), 1)): 1}
+
+
+def test_the_symbolic_comparison_detects_a_perturbed_derivation():
+    from plant_model.verification import compare_symbolically
+
+    wrong = derive(lambda q, qd, p: kinematic_lagrangian(q, qd, p, kinematics=flipped_r_p_kinematics))
+    result = compare_symbolically(wrong)
+    assert not result["M11"] and not result["C11"]
+    literal = compare_symbolically(derive(literal_line_lagrangian))
+    assert literal["M11"] and not literal["G11"] and not literal["G21"]
+
+
+@settings(max_examples=30, deadline=None)
+@given(p=parameter_sets, theta=angles, alpha=angles, theta_dot=rates, alpha_dot=rates)
+def test_canonical_form_keeps_the_value(eom, p, theta, alpha, theta_dot, alpha_dot):
+    """What `spherebot derive` prints evaluates to the derived expression."""
+    from plant_model.printing import canonical, to_sx
+
+    q, qd, pv = eom.symbols["q"], eom.symbols["qd"], eom.symbols["p"]
+    symbols = {s.name(): s for s in ca.vertsplit(ca.vertcat(q, qd, pv))}
+    for expr in (eom.symbols["M"][0, 0], eom.symbols["C"][0], eom.symbols["G"][1]):
+        rebuilt = to_sx(canonical(expr), symbols)
+        f = ca.Function("f", [q, qd, pv], [expr, rebuilt])
+        a, b = (float(v) for v in f([theta, alpha], [theta_dot, alpha_dot], p.as_vector()))
+        assert b == pytest.approx(a, rel=1e-12, abs=1e-12 * (1 + abs(a)))
