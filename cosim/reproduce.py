@@ -215,6 +215,29 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr) -> dict:
     return {"claims": claims, "metrics": metrics, "results": results}
 
 
+def _noise_note(results) -> str:
+    """What the measurement noise does to the torque, from the noisy runs themselves."""
+    import math
+
+    pid, fnn = results[("noisy", "pid")], results[("noisy", "pid-fnn")]
+    t = pid.array("time")
+    quiet = (t > 4.0) & (t < 5.0)  # the last second of the first segment
+    sigma = pid.noise_std
+    parts = []
+    for name, result in (("PID", pid), ("PID + FNN", fnn)):
+        tau = result.array("tau")[quiet]
+        omega = result.array("omega")[quiet]
+        parts.append(f"{name}: RMS torque {math.sqrt(float(np.mean(tau**2))):.3g} N.m, true omega within "
+                     f"[{omega.min():.3f}, {omega.max():.3f}] rad/s around 1 rad/s")
+    e_dot = np.diff(pid.array("error")[quiet]) / (t[1] - t[0])
+    return (f"The measured omega carries white noise of standard deviation {sigma:.4g} rad/s (SNR 20 dB on the "
+            f"reference's mean square). Its backward difference at 1 ms has a standard deviation of "
+            f"{float(np.std(e_dot)):.4g} rad/s^2 under PID (the noise alone would give sqrt(2) sigma/h = "
+            f"{math.sqrt(2) * sigma / 1e-3:.4g}; the loop's reaction to it adds the rest), which k_d turns into torque "
+            f"noise far above the 0.5 N.m the robot needs at 1 rad/s, and the true omega follows it. Over 4-5 s: "
+            + "; ".join(parts) + ".")
+
+
 def _report(claims, metrics, figures, results, mode) -> str:
     any_result = next(iter(results.values()))
     settings = {k: any_result.controller_settings[k] for k in ("k_p", "k_d", "pi_proportional", "pi_integral",
@@ -233,7 +256,7 @@ def _report(claims, metrics, figures, results, mode) -> str:
     if failed:
         lines += ["", "Not reproduced: " + "; ".join(c["claim"] for c in failed) + ". The numbers above are what the "
                   "honest implementation gives; nothing was tuned per case."]
-    lines += ["", "## Metrics", "", "| scenario | controller | segment | steady-state error [rad/s] | rise [s] | "
+    lines += ["", "## The noise, measured", "", _noise_note(results), "", "## Metrics", "", "| scenario | controller | segment | steady-state error [rad/s] | rise [s] | "
               "overshoot [%] | 2 % settling [s] | IAE [rad] |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for (s, k), ms in metrics.items():
         for i, m in enumerate(ms):
