@@ -4,7 +4,7 @@ Rows, all on the nominal scenario with PID + FNN (15,001 sampling instants):
 (a) the ME master (RK4 in Python over the FMU's derivatives), (b) the CS master (the
 FMU's doStep), (c) the controller step alone, (d) an in-process loop over the CasADi
 ODE Function (no FMU), (e) a compiled lower bound: plant and controller generated to C
-by CasADi and looped in C, (f) the plain NumPy loop of benchmarks/numpy_loop.py; then
+by CasADi and looped in C, (f) the plain NumPy loop of cosim/numpy_baseline.py; then
 (g) a batch of 128 runs stepped in lockstep, per run; then whole processes:
 `spherebot simulate` and the NumPy script, and the start-up of `spherebot simulate` (a
 one-step scenario).
@@ -22,8 +22,7 @@ from pathlib import Path
 
 __all__ = ["run_benchmark"]
 
-ROOT = Path(__file__).resolve().parent.parent
-NUMPY_LOOP = ROOT / "benchmarks" / "numpy_loop.py"
+NUMPY_LOOP = ["-m", "cosim.numpy_baseline"]  # run as its own process, from any installation
 
 
 def _best(fn, repeats):
@@ -257,8 +256,8 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
     t, _ = _best(lambda: run_batch(batch, "pid-fnn", fmu_path), repeats)
     rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"] = t / steps / batch_size
-    numpy_process = _process([sys.executable, str(NUMPY_LOOP)], repeats)
-    numpy_loop_time = min(float(subprocess.run([sys.executable, str(NUMPY_LOOP)], capture_output=True, text=True,
+    numpy_process = _process([sys.executable, *NUMPY_LOOP], repeats)
+    numpy_loop_time = min(float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True, text=True,
                                                check=True).stdout.split(",")[-1].split()[0]) for _ in range(repeats))
     rows["(f) plain NumPy loop"] = numpy_loop_time / steps
 
@@ -286,7 +285,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     print("| --- | --- | --- |", file=stream)
     print(f"| `spherebot simulate --scenario nominal --controller pid-fnn` | {simulate_process:.3f} | "
           f"{simulate_process / numpy_process:.3f} of the NumPy process |", file=stream)
-    print(f"| `python benchmarks/numpy_loop.py` | {numpy_process:.3f} | 1 |", file=stream)
+    print(f"| `python -m cosim.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
     print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)
     single = rows["(b) CS master, fmi2DoStep"]
