@@ -146,8 +146,9 @@ class FuzzyNeuralNetwork:
         f = self.consequents
         index = 0
         for a in bar_a:
+            step_a = step_f * a  # (step_f * a) * b: the same product, evaluated left to right
             for b in bar_b:
-                f[index] -= step_f * a * b
+                f[index] -= step_a * b
                 index += 1
         self._adapt_sets(self.centres_a, self.widths_a, x1, x1_dot, gain, dt)
         self._adapt_sets(self.centres_b, self.widths_b, x2, x2_dot, gain, dt)
