@@ -139,6 +139,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
     out = check_output_path(args.out)
     scenario = load_scenario(args.scenario)
+    if args.seeds is not None:
+        return _simulate_seeds(args, scenario, out)
     fmu_path = _resolve_fmu(args.fmu)
     stop = _StopFlag().install()
     try:
@@ -233,6 +235,50 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
+def _parse_seeds(text: str) -> list[int]:
+    """'1,2,5' or '0-63' (inclusive) or a mix: the noise seeds of a batch."""
+    seeds = []
+    try:
+        for part in text.split(","):
+            if "-" in part.strip()[1:]:
+                low, high = part.split("-", 1)
+                seeds.extend(range(int(low), int(high) + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise UsageError(f"--seeds: '{text}' is not allowed; allowed: integers >= 0 like 1,2,5 or 0-63") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds: '{text}' is not allowed; allowed: distinct integers >= 0 like 1,2,5 or 0-63")
+    return seeds
+
+
+def _simulate_seeds(args, scenario, out) -> int:
+    """One scenario over several noise seeds, run as one lockstep batch (Co-Simulation)."""
+    import dataclasses
+
+    from cosim.batch import run_batch
+    from cosim.results import write_run
+
+    if args.mode != "cs":
+        raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
+    if args.log_parameters:
+        raise UsageError("--seeds does not log the FNN's parameters; run seeds one at a time for that")
+    seeds = _parse_seeds(args.seeds)
+    fmu_path = _resolve_fmu(args.fmu)
+    results = run_batch([dataclasses.replace(scenario, seed=s) for s in seeds], args.controller, fmu_path)
+    failed = 0
+    for seed, result in zip(seeds, results):
+        target = out.with_name(f"{out.stem}_seed{seed}{out.suffix}")
+        write_run(target, result, fmu_path)
+        failed += not result.complete
+    print(f"{out.with_name(out.stem + '_seed*' + out.suffix)}: {len(seeds)} runs, {scenario.name} with "
+          f"{args.controller}, {failed} not complete")
+    if failed:
+        print(f"spherebot: error: {failed} of {len(seeds)} runs diverged; see their sidecars", file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="spherebot",
@@ -274,6 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--solver", choices=("rk4", "cvode"), default="rk4",
                           help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
     simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
+    simulate.add_argument("--seeds", metavar="LIST",
+                          help="run one batch over these noise seeds (e.g. 0-63 or 1,2,5); writes FILE_seed<N>.csv")
     simulate.set_defaults(handler=_cmd_simulate)
 
     repro = sub.add_parser("reproduce", help="the paper's eight runs, metrics, figures and report.md")

@@ -78,3 +78,20 @@ def test_batch_constraints_are_explained(fmu_path, tmp_path):
         run_batch([off_grid], "pid", fmu_path)
     with pytest.raises(ValueError, match="one n_error_sets"):
         BatchController([ControllerConfig(), ControllerConfig(n_error_sets=5)])
+
+
+def test_simulate_over_seeds_in_one_call(fmu_path, tmp_path, capsys):
+    from cosim.cli import main
+
+    out = tmp_path / "noisy.csv"
+    assert main(["simulate", "--scenario", "noisy", "--controller", "pid", "--out", str(out), "--fmu", str(fmu_path),
+                 "--seeds", "3,7-8"]) == 0
+    for seed in (3, 7, 8):
+        meta = __import__("json").loads((tmp_path / f"noisy_seed{seed}.json").read_text())
+        assert meta["scenario"]["seed"] == seed and meta["complete"]
+    single = run(dataclasses.replace(load_scenario("noisy"), seed=7), "pid", fmu_path, "cs")
+    batch = __import__("pandas").read_csv(tmp_path / "noisy_seed7.csv")
+    np.testing.assert_allclose(batch["omega"], single.array("omega"), rtol=1e-12, atol=1e-12)  # PID: no exp
+    assert main(["simulate", "--scenario", "noisy", "--controller", "pid", "--out", str(out), "--fmu", str(fmu_path),
+                 "--seeds", "1,1"]) == 2
+    assert "distinct integers" in capsys.readouterr().err
