@@ -740,10 +740,32 @@ static int adaptive_step(Instance *inst, const char *function, double h, double 
     return ST_OK;
 }
 
+/* Fixed-step RK4 over h in ceil(h / solver_step) equal sub-steps. */
+static int fixed_step(Instance *inst, const char *function, double h, double *x) {
+    const double steps = ceil(h / inst->s.p[SOLVER_STEP_INDEX] - 1e-9);
+    double sub_step;
+    long n, k;
+    int status;
+    if (!(steps <= MAX_INTERNAL_STEPS)) {
+        LOG_ERROR(inst, "%s: step %g needs more than 1e6 internal steps of %g s", function, h,
+                  inst->s.p[SOLVER_STEP_INDEX]);
+        return ST_ERROR;
+    }
+    n = steps < 1.0 ? 1 : (long)steps;
+    sub_step = h / (double)n;
+    for (k = 0; k < n; k++) {
+        status = rk4_step(inst, function, sub_step, x, k == 0 && !inst->dirty_valid);
+        if (status == ST_OK && !all_finite(x, NX)) {
+            LOG_DISCARD(inst, "%s: the state became non-finite", function);
+            status = ST_DISCARD;
+        }
+        if (status != ST_OK) return status;
+    }
+    return ST_OK;
+}
+
 static int core_do_step(Instance *inst, const char *function, double t, double h) {
     double x[NX];
-    double sub_step, steps;
-    long n, k;
     int status;
     ENTER(S_STEP, FOR_CS)
     if (!(h > 0.0) || !isfinite(h) || !isfinite(t)) {
@@ -755,36 +777,17 @@ static int core_do_step(Instance *inst, const char *function, double t, double h
                   inst->s.time);
         return ST_ERROR;
     }
+    memcpy(x, inst->s.x, sizeof x);
     if (inst->s.p[SOLVER_TOLERANCE_INDEX] > 0.0) {
-        memcpy(x, inst->s.x, sizeof x);
         status = adaptive_step(inst, function, h, x, inst->s.p[SOLVER_TOLERANCE_INDEX]);
         if (status == ST_OK && !all_finite(x, NX)) {
             LOG_DISCARD(inst, "%s: the state became non-finite", function);
             status = ST_DISCARD;
         }
-        if (status != ST_OK) return status; /* the FMU keeps its state at the communication point */
-        memcpy(inst->s.x, x, sizeof x);
-        inst->s.time = t + h;
-        mark_dirty(inst);
-        return ST_OK;
+    } else {
+        status = fixed_step(inst, function, h, x);
     }
-    steps = ceil(h / inst->s.p[SOLVER_STEP_INDEX] - 1e-9);
-    if (!(steps <= MAX_INTERNAL_STEPS)) {
-        LOG_ERROR(inst, "%s: step %g needs more than 1e6 internal steps of %g s", function, h,
-                  inst->s.p[SOLVER_STEP_INDEX]);
-        return ST_ERROR;
-    }
-    n = steps < 1.0 ? 1 : (long)steps;
-    sub_step = h / (double)n;
-    memcpy(x, inst->s.x, sizeof x);
-    for (k = 0; k < n; k++) {
-        status = rk4_step(inst, function, sub_step, x, k == 0 && !inst->dirty_valid);
-        if (status == ST_OK && !all_finite(x, NX)) {
-            LOG_DISCARD(inst, "%s: the state became non-finite", function);
-            status = ST_DISCARD;
-        }
-        if (status != ST_OK) return status; /* the FMU keeps its state at the communication point */
-    }
+    if (status != ST_OK) return status; /* the FMU keeps its state at the communication point */
     memcpy(inst->s.x, x, sizeof x);
     inst->s.time = t + h;
     mark_dirty(inst); /* derivatives and outputs follow on demand */
