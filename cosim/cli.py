@@ -167,7 +167,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from cosim.reproduce import reproduce
+    from cosim.apps.reproduce import reproduce
 
     fmu_path = _resolve_fmu(args.fmu)
     outcome = reproduce(args.out, fmu_path, args.mode)
@@ -182,7 +182,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_study(args: argparse.Namespace) -> int:
     from cosim.results import check_output_path, csv_bytes, atomic_write
     from cosim.scenario import load_scenario
-    from cosim.studies import STUDY_COLUMNS, learning_rate_study
+    from cosim.apps.studies import STUDY_COLUMNS, learning_rate_study
 
     out = check_output_path(args.out) if args.out else None
     try:
@@ -204,7 +204,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from cosim.sweep import load_study, run_study
+    from cosim.apps.sweep import load_study, run_study
 
     study = load_study(args.study)
     out = Path(args.out) if args.out else Path(args.study).with_suffix("")
@@ -222,7 +222,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from cosim.bench import run_benchmark
+    from cosim.apps.bench import run_benchmark
 
     run_benchmark(_resolve_fmu(args.fmu), repeats=args.repeats)
     return 0

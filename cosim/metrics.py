@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-__all__ = ["METRIC_NAMES", "SETTLING_BAND", "segment_metrics", "segments"]
+__all__ = ["METRIC_NAMES", "SETTLING_BAND", "run_metrics", "segment_metrics", "segments", "takeover_ratios"]
 
 METRIC_NAMES = ("steady_state_error", "rise_time", "overshoot", "settling_time", "iae")
 SETTLING_BAND = 0.02
@@ -59,3 +59,16 @@ def run_metrics(time, reference, omega) -> list[dict[str, float]]:
     """Metrics of every reference segment of a run, each change measured from omega at its start."""
     return [segment_metrics(time, reference, omega, start, end, float(omega[start]))
             for start, end in segments(time, reference)]
+
+
+def takeover_ratios(result) -> list[float]:
+    """RMS(tau_c)/RMS(tau_n) over the last second of each reference segment."""
+    t, tau_c, tau_n = result.array("time"), result.array("tau_c"), result.array("tau_n")
+    reference = result.array("reference")
+    ends = [t[k] for k in np.flatnonzero(np.diff(reference) != 0)] + [t[-1]]
+    ratios = []
+    for end in ends:
+        window = (t > end - 1.0) & (t <= end)
+        rms_n = math.sqrt(float(np.mean(tau_n[window] ** 2)))
+        ratios.append(math.sqrt(float(np.mean(tau_c[window] ** 2))) / rms_n if rms_n > 0 else math.inf)
+    return ratios

@@ -76,6 +76,16 @@ def installed_version(distribution: str) -> str:
     return metadata.version(distribution)
 
 
+def _distribution_version() -> str:
+    """This project's installed version, read from its metadata: `fmu` sits below `cosim` and never imports it."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("spherebot-cosim")
+    except metadata.PackageNotFoundError:  # run from a source tree that was never installed
+        return "(not installed)"
+
+
 def _casadi_version() -> str:
     return installed_version("casadi")
 
@@ -205,9 +215,7 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
             done = subprocess.run(cmd, capture_output=True, text=True)
             if done.returncode != 0:
                 raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
-        from cosim import __version__
-
-        tool = f"spherebot-cosim {__version__} (CasADi {_casadi_version()})"
+        tool = f"spherebot-cosim {_distribution_version()} (CasADi {_casadi_version()})"
         if standard.version == 2:
             description = model_description_xml(guid, dependency_sparsity(), tool, source_files)
         else:

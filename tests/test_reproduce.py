@@ -8,7 +8,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.metrics import run_metrics
-from cosim.reproduce import PAPER_RUNS
+from cosim.apps.reproduce import PAPER_RUNS
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.errors import ConfigurationError
-from cosim.sweep import load_study
+from cosim.apps.sweep import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = """

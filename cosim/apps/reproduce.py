@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigurationError, RunFailed
-from .master import run
-from .metrics import METRIC_NAMES, run_metrics
-from .results import atomic_write, csv_bytes, write_run
-from .scenario import load_scenario
+from ..errors import ConfigurationError, RunFailed
+from ..master import run
+from ..metrics import METRIC_NAMES, run_metrics, takeover_ratios
+from ..results import atomic_write, csv_bytes, write_run
+from ..scenario import load_scenario
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
@@ -39,19 +39,6 @@ class _Progress:
             end = "\n" if fraction >= 1.0 else ""
             print(f"\r[{self.index}/{self.total}] {self.label} {fraction * 100:5.1f} %", end=end, file=self.stream,
                   flush=True)
-
-
-def _takeover_ratios(result) -> list[float]:
-    """RMS(tau_c)/RMS(tau_n) over the last second of each reference segment."""
-    t, tau_c, tau_n = result.array("time"), result.array("tau_c"), result.array("tau_n")
-    reference = result.array("reference")
-    ends = [t[k] for k in np.flatnonzero(np.diff(reference) != 0)] + [t[-1]]
-    ratios = []
-    for end in ends:
-        window = (t > end - 1.0) & (t <= end)
-        rms_n = math.sqrt(float(np.mean(tau_n[window] ** 2)))
-        ratios.append(math.sqrt(float(np.mean(tau_c[window] ** 2))) / rms_n if rms_n > 0 else math.inf)
-    return ratios
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -201,7 +188,7 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr) -> dict:
         results[(scenario_name, kind)] = result
         metrics[(scenario_name, kind)] = run_metrics(result.array("time"), result.array("reference"),
                                                      result.array("omega"))
-        takeover[(scenario_name, kind)] = _takeover_ratios(result) if kind.endswith("fnn") else []
+        takeover[(scenario_name, kind)] = takeover_ratios(result) if kind.endswith("fnn") else []
     columns = ("scenario", "controller", "segment", "t_start", "t_end", "reference") + METRIC_NAMES
     rows = [(s, k, i + 1, m["t_start"], m["t_end"], m["reference"], *(m[n] for n in METRIC_NAMES))
             for (s, k), ms in metrics.items() for i, m in enumerate(ms)]

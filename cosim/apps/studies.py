@@ -5,10 +5,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .master import run
-from .metrics import run_metrics
-from .reproduce import _takeover_ratios
-from .scenario import Scenario
+from ..master import run
+from ..metrics import run_metrics
+from ..metrics import takeover_ratios
+from ..scenario import Scenario
 
 __all__ = ["DEFAULT_LEARNING_RATES", "learning_rate_study", "STUDY_COLUMNS"]
 
@@ -37,5 +37,5 @@ def learning_rate_study(scenario: Scenario, fmu_path, rates=DEFAULT_LEARNING_RAT
             settle = [math.inf if math.isnan(m["settling_time"]) else m["settling_time"] for m in ms]
             rows.append((rate, kind, max(settle), sum(settle) / len(settle),
                          max(abs(m["steady_state_error"]) for m in ms), max(m["overshoot"] for m in ms),
-                         max(_takeover_ratios(result))))
+                         max(takeover_ratios(result))))
     return rows

@@ -36,7 +36,7 @@ import random
 import tomllib
 from pathlib import Path
 
-from .errors import ConfigurationError
+from ..errors import ConfigurationError
 
 __all__ = ["Study", "load_study", "expand_cases", "run_case", "run_study", "METRIC_COLUMNS"]
 
@@ -69,7 +69,7 @@ def _field(path, name):
 def _base_scenario_data(path: Path, name: str):
     from importlib import resources
 
-    from .scenario import BUILT_IN_SCENARIOS
+    from ..scenario import BUILT_IN_SCENARIOS
 
     if name in BUILT_IN_SCENARIOS:
         text = resources.files("cosim").joinpath(f"scenarios/{name}.toml").read_text()
@@ -85,7 +85,7 @@ def _base_scenario_data(path: Path, name: str):
 
 def case_scenario(study: Study, overrides: dict):
     """The scenario of one case: the base scenario's data with the overrides, validated."""
-    from .scenario import parse_scenario
+    from ..scenario import parse_scenario
 
     data = json.loads(json.dumps(study.base_data))  # a deep copy of plain TOML data
     for name, value in overrides.items():
@@ -189,10 +189,10 @@ def _worker_fmu(fmu_bytes: bytes) -> str:
 
 def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save_run: bool) -> dict:
     """Run one case on a worker: its own FMU instance; returns and stores its metrics row."""
-    from .master import run
-    from .metrics import run_metrics
-    from .reproduce import _takeover_ratios
-    from .results import atomic_write, write_run
+    from ..master import run
+    from ..metrics import run_metrics
+    from ..metrics import takeover_ratios
+    from ..results import atomic_write, write_run
 
     identifier = case_id(overrides)
     scenario = case_scenario(study, overrides)
@@ -206,7 +206,7 @@ def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save
         row.update(worst_settling_time=max(settle), mean_settling_time=sum(settle) / len(settle),
                    worst_abs_steady_state_error=max(abs(m["steady_state_error"]) for m in ms),
                    worst_overshoot=max(m["overshoot"] for m in ms), iae=sum(m["iae"] for m in ms),
-                   worst_takeover_ratio=max(_takeover_ratios(result)) if study.controller.endswith("fnn") else None)
+                   worst_takeover_ratio=max(takeover_ratios(result)) if study.controller.endswith("fnn") else None)
     else:
         row.update(worst_settling_time=math.inf, mean_settling_time=math.inf, worst_abs_steady_state_error=math.inf,
                    worst_overshoot=math.inf, iae=math.inf, worst_takeover_ratio=None)
@@ -266,7 +266,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     import pandas as pd
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from .results import atomic_write
+    from ..results import atomic_write
 
     stream = stream or sys.stderr
     out = Path(out_dir)

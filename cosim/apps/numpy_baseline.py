@@ -3,7 +3,7 @@
 PID + FNN on the nominal scenario (15 s, 1 ms), the paper's printed M, C, G with
 np.linalg.solve, RK4 with the torque held, the FNN on NumPy arrays. Written the obvious
 way on purpose: it is the yardstick of `spherebot bench`, run as its own process.
-Usage: python -m cosim.numpy_baseline [--out FILE.csv]
+Usage: python -m cosim.apps.numpy_baseline [--out FILE.csv]
 """
 
 import sys

@@ -22,7 +22,7 @@ from pathlib import Path
 
 __all__ = ["run_benchmark"]
 
-NUMPY_LOOP = ["-m", "cosim.numpy_baseline"]  # run as its own process, from any installation
+NUMPY_LOOP = ["-m", "cosim.apps.numpy_baseline"]  # run as its own process, from any installation
 
 
 def _best(fn, repeats):
@@ -285,7 +285,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     print("| --- | --- | --- |", file=stream)
     print(f"| `spherebot simulate --scenario nominal --controller pid-fnn` | {simulate_process:.3f} | "
           f"{simulate_process / numpy_process:.3f} of the NumPy process |", file=stream)
-    print(f"| `python -m cosim.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
+    print(f"| `python -m cosim.apps.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
     print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)
     single = rows["(b) CS master, fmi2DoStep"]
