@@ -60,6 +60,10 @@ class BatchController:
         self.pi_proportional, self.pi_integral = column("pi_proportional"), column("pi_integral")
         self.learning_rate, self.delta = column("learning_rate"), column("delta")
         self.time_constant, self.sigma_floor = column("derivative_time_constant"), column("sigma_floor")[:, None]
+        self.dead_zone = column("learning_dead_zone")
+        self.any_dead_zone = bool((self.dead_zone > 0).any())
+        self.per_set_widths = np.array([c.width_law == "per-set" for c in configs])[:, None]
+        self.any_per_set = bool(self.per_set_widths.any())
         self._templates = [FuzzyNeuralNetwork.from_config(c) for c in configs]
         self.reset()
 
@@ -115,6 +119,10 @@ class BatchController:
         return tau, tau_c, tau_n, e, e_dot
 
     def _adapt(self, x1, x2, x1_dot, x2_dot, tau_c, dt, bar_a, bar_b):
+        if self.any_dead_zone:  # runs inside their dead zone keep every parameter as it is
+            frozen = np.abs(tau_c) < self.dead_zone
+            before = (self.consequents.copy(), self.centres_a.copy(), self.widths_a.copy(), self.centres_b.copy(),
+                      self.widths_b.copy())
         gain = self.learning_rate * (tau_c / (np.abs(tau_c) + self.delta))
         sum_a = (bar_a * bar_a).sum(axis=1)
         sum_b = (bar_b * bar_b).sum(axis=1)
@@ -123,11 +131,17 @@ class BatchController:
         self.consequents -= ((step_f[:, None] * bar_a)[:, :, None] * bar_b[:, None, :]).reshape(self.n, -1)
         self._adapt_sets(self.centres_a, self.widths_a, x1, x1_dot, gain, dt)
         self._adapt_sets(self.centres_b, self.widths_b, x2, x2_dot, gain, dt)
+        if self.any_dead_zone and frozen.any():
+            for now, old in zip((self.consequents, self.centres_a, self.widths_a, self.centres_b, self.widths_b),
+                                before):
+                now[frozen] = old[frozen]
 
     def _adapt_sets(self, centres, widths, x, x_dot, gain, dt):
         floor = self.sigma_floor
         s = x[:, None] - centres
         s_sq = np.maximum((s * s).sum(axis=1)[:, None], floor * floor)
+        if self.any_per_set:  # per run: each set's own squared distance, floored like the sum
+            s_sq = np.where(self.per_set_widths, np.maximum(s * s, floor * floor), s_sq)
         g = gain[:, None]
         centres += dt * (x_dot[:, None] + s * g)
         np.clip(widths - dt * (widths + widths**3 / s_sq) * g, floor, SIGMA_CEILING, out=widths)  # floor per run

@@ -6,9 +6,11 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields
 
-__all__ = ["CONTROLLER_KINDS", "ControllerConfig", "ControllerConfigError"]
+__all__ = ["CONTROLLER_KINDS", "WIDTH_LAWS", "ControllerConfig", "ControllerConfigError"]
 
 CONTROLLER_KINDS = ("pd", "pd-fnn", "pid", "pid-fnn")
+WIDTH_LAWS = ("printed", "per-set")
+_CHOICES = {"kind": CONTROLLER_KINDS, "width_law": WIDTH_LAWS}
 
 
 class ControllerConfigError(ValueError):
@@ -53,6 +55,14 @@ class ControllerConfig:
         filtered derivative s/(T s + 1) with this T [s], for noisy measurements.
     sigma_floor : float
         Smallest width a membership function may shrink to [same unit as its input].
+    learning_dead_zone : float
+        d [N.m]: no adaptation at all while |tau_c| < d (robust learning against measurement
+        noise, opt-in). Paper: 0, learning always.
+    width_law : str
+        ``printed``: the paper's sigma_i' = -(sigma_i + sigma_i^3 / s's) alpha sgn(tau_c), s's summed
+        over the input's sets. ``per-set``: sigma_i' = -(sigma_i + sigma_i^3 / s_i^2) alpha sgn(tau_c),
+        which gives the identity N_i N_i' = alpha sgn(tau_c) that the proof of Theorem 1 uses for
+        every set (opt-in). Both floor the squared distance at sigma_floor^2.
     """
 
     kind: str = _setting("pid-fnn", "kind", "controller kind")
@@ -68,15 +78,17 @@ class ControllerConfig:
     error_rate_range: float = _setting(2.0, "positive", "initial spread of the error-rate centres")
     derivative_time_constant: float = _setting(0.0, "non-negative", "derivative filter time constant")
     sigma_floor: float = _setting(1e-3, "positive", "smallest membership width")
+    learning_dead_zone: float = _setting(0.0, "non-negative", "no adaptation while |tau_c| is below this")
+    width_law: str = _setting("printed", "width_law", "membership width adaptation law")
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             rule = f.metadata["rule"]
-            if rule == "kind":
-                if value not in CONTROLLER_KINDS:
+            if rule in _CHOICES:
+                if not isinstance(value, str) or value not in _CHOICES[rule]:
                     raise ControllerConfigError(
-                        f"controller setting 'kind': {value!r} is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+                        f"controller setting {f.name!r}: {value!r} is unknown; allowed: {', '.join(_CHOICES[rule])}")
                 continue
             if rule == "count":
                 if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 1 <= value <= 50:

@@ -68,15 +68,25 @@ class FuzzyNeuralNetwork:
         sgn smoothing [N.m].
     sigma_floor : float
         Smallest width after an update.
+    dead_zone : float, optional
+        d [N.m]: `adapt` changes nothing while |tau_c| < d. Default 0 (the paper).
+    width_law : {"printed", "per-set"}, optional
+        The width law's denominator: s's summed over the input's sets (the paper) or each
+        set's own s_i^2 (what the proof of Theorem 1 needs).
     """
 
-    def __init__(self, centres_a, widths_a, centres_b, widths_b, learning_rate, delta, sigma_floor):
+    def __init__(self, centres_a, widths_a, centres_b, widths_b, learning_rate, delta, sigma_floor,
+                 dead_zone=0.0, width_law="printed"):
         self.n_a, self.n_b = len(centres_a), len(centres_b)
         self._initial = ([float(v) for v in centres_a], [float(v) for v in widths_a],
                          [float(v) for v in centres_b], [float(v) for v in widths_b])
         self.learning_rate = float(learning_rate)
         self.delta = float(delta)
         self.sigma_floor = float(sigma_floor)
+        self.dead_zone = float(dead_zone)
+        if width_law not in ("printed", "per-set"):
+            raise ValueError(f"width_law: {width_law!r} is unknown; allowed: printed, per-set")
+        self.per_set_widths = width_law == "per-set"
         self.reset()
 
     @classmethod
@@ -98,7 +108,8 @@ class FuzzyNeuralNetwork:
 
         ca, sa = spread(config.n_error_sets, config.error_range)
         cb, sb = spread(config.n_error_rate_sets, config.error_rate_range)
-        return cls(ca, sa, cb, sb, config.learning_rate, config.delta, config.sigma_floor)
+        return cls(ca, sa, cb, sb, config.learning_rate, config.delta, config.sigma_floor,
+                   dead_zone=config.learning_dead_zone, width_law=config.width_law)
 
     def reset(self) -> None:
         """Back to the initial parameters, with f = 0."""
@@ -131,10 +142,12 @@ class FuzzyNeuralNetwork:
         """One explicit-Euler step of Theorem 1's laws over dt, with the learning error tau_c.
 
         c_Ai' = x1' + s_Ai alpha sgn(tau_c)               s_Ai = x1 - c_Ai
-        sigma_Ai' = -(sigma_Ai + sigma_Ai^3 / s_A's_A) alpha sgn(tau_c)
+        sigma_Ai' = -(sigma_Ai + sigma_Ai^3 / s_A's_A) alpha sgn(tau_c)   (per-set: s_Ai^2 for s_A's_A)
         (the same for B with x2), and f_ij' = -W_ij / (W'W) alpha sgn(tau_c), with the
-        W of the last `output` call.
+        W of the last `output` call. Nothing changes while |tau_c| < dead_zone.
         """
+        if abs(tau_c) < self.dead_zone:
+            return
         gain = self.learning_rate * (tau_c / (abs(tau_c) + self.delta))  # alpha sgn(tau_c), smoothed
         bar_a, bar_b = self._bar_a, self._bar_b
         sum_a = sum_b = 0.0
@@ -159,11 +172,17 @@ class FuzzyNeuralNetwork:
         for v in s:
             s_sq += v * v
         floor = self.sigma_floor
-        if s_sq < floor * floor:
-            s_sq = floor * floor
+        floor_sq = floor * floor
+        if s_sq < floor_sq:
+            s_sq = floor_sq
+        per_set = self.per_set_widths
         for k in range(len(s)):
             s_k, sigma = s[k], widths[k]
             centres[k] += dt * (x_dot + s_k * gain)
+            if per_set:  # the set's own squared distance, floored like the sum
+                s_sq = s_k * s_k
+                if s_sq < floor_sq:
+                    s_sq = floor_sq
             sigma_new = sigma - dt * (sigma + sigma**3 / s_sq) * gain
             widths[k] = SIGMA_CEILING if sigma_new > SIGMA_CEILING else (floor if sigma_new < floor else sigma_new)
 
