@@ -144,7 +144,8 @@ class BatchController:
             s_sq = np.where(self.per_set_widths, np.maximum(s * s, floor * floor), s_sq)
         g = gain[:, None]
         centres += dt * (x_dot[:, None] + s * g)
-        np.clip(widths - dt * (widths + widths**3 / s_sq) * g, floor, SIGMA_CEILING, out=widths)  # floor per run
+        new = widths - dt * (widths + widths**3 / s_sq) * g
+        np.minimum(np.maximum(new, floor, out=new), SIGMA_CEILING, out=widths)  # floor per run; np.clip costs more
 
     @property
     def theorem1_condition_held(self):

@@ -1,6 +1,7 @@
 """The paper's controller: FNN, adaptation laws, Theorem 1, PD/PID laws."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -43,8 +44,11 @@ def test_normalized_firing_strengths_stay_finite_far_from_every_centre(x1, x2):
         normalized_memberships(x1, fnn.centres_a, fnn.widths_a)[nearest_a])
 
 
-def reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, delta, dt):
+def reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, delta, dt, width_law="printed",
+                         dead_zone=0.0):
     """Theorem 1's laws, vectorized with NumPy, independent of the controller's loops."""
+    if abs(tau_c) < dead_zone:  # no adaptation inside the dead zone
+        return tuple(np.asarray(v, dtype=float) for v in (c_a, s_a, c_b, s_b, f))
     c_a, s_a, c_b, s_b, f = map(np.asarray, (c_a, s_a, c_b, s_b, f))
     sgn = tau_c / (abs(tau_c) + delta)
     mu_a = np.exp(-(((x1 - c_a) / s_a) ** 2))
@@ -52,10 +56,12 @@ def reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, 
     w = np.outer(mu_a, mu_b).ravel()
     w_bar = w / w.sum()
     sA, sB = x1 - c_a, x2 - c_b
+    # printed: s's summed over the input's sets; per-set: each set's own s_i^2 (sigma_i' = -(sigma_i + sigma_i^3/s_i^2) ...)
+    dA, dB = (sA @ sA, sB @ sB) if width_law == "printed" else (sA * sA, sB * sB)
     return (c_a + dt * (x1d + sA * alpha * sgn),
-            s_a + dt * (-(s_a + s_a**3 / (sA @ sA)) * alpha * sgn),
+            s_a + dt * (-(s_a + s_a**3 / dA) * alpha * sgn),
             c_b + dt * (x2d + sB * alpha * sgn),
-            s_b + dt * (-(s_b + s_b**3 / (sB @ sB)) * alpha * sgn),
+            s_b + dt * (-(s_b + s_b**3 / dB) * alpha * sgn),
             f + dt * (-(w_bar / (w_bar @ w_bar)) * alpha * sgn))
 
 
@@ -66,18 +72,21 @@ reals = st.floats(-3, 3)
 @given(c_a=st.lists(reals, min_size=3, max_size=3), c_b=st.lists(reals, min_size=3, max_size=3),
        s_a=st.lists(st.floats(0.2, 3), min_size=3, max_size=3), s_b=st.lists(st.floats(0.2, 3), min_size=3, max_size=3),
        f=st.lists(reals, min_size=9, max_size=9), x1=reals, x2=reals, x1d=reals, x2d=reals,
-       tau_c=st.floats(-5, 5), alpha=st.floats(0.1, 10))
-def test_each_adaptation_law_equals_its_equation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha):
+       tau_c=st.floats(-5, 5), alpha=st.floats(0.1, 10), width_law=st.sampled_from(["printed", "per-set"]),
+       dead_zone=st.sampled_from([0.0, 0.5, 2.0]))
+def test_each_adaptation_law_equals_its_equation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, width_law,
+                                                 dead_zone):
     dt = 1e-3
-    fnn = make_fnn(c_a, s_a, c_b, s_b, alpha=alpha)
+    fnn = FuzzyNeuralNetwork(list(c_a), list(s_a), list(c_b), list(s_b), alpha, 0.05, sigma_floor=1e-3,
+                             dead_zone=dead_zone, width_law=width_law)
     fnn.consequents = list(f)
-    s_sq_a = sum((x1 - c) ** 2 for c in c_a)
-    s_sq_b = sum((x2 - c) ** 2 for c in c_b)
-    if min(s_sq_a, s_sq_b) < 1e-6:
+    distances = [(x1 - c) ** 2 for c in c_a] + [(x2 - c) ** 2 for c in c_b]
+    if (sum(distances[:3]) if width_law == "printed" else min(distances[:3])) < 1e-6 or \
+            (sum(distances[3:]) if width_law == "printed" else min(distances[3:])) < 1e-6:
         return  # the guarded regime, tested separately
     fnn.output(x1, x2)
     fnn.adapt(x1, x2, x1d, x2d, tau_c, dt)
-    exp = reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, 0.05, dt)
+    exp = reference_adaptation(c_a, s_a, c_b, s_b, f, x1, x2, x1d, x2d, tau_c, alpha, 0.05, dt, width_law, dead_zone)
     exp_sa = np.clip(exp[1], 1e-3, None)
     exp_sb = np.clip(exp[3], 1e-3, None)
     np.testing.assert_allclose(fnn.centres_a, exp[0], rtol=1e-12, atol=1e-14)
@@ -270,15 +279,26 @@ def test_pid_law_without_integral_is_pd():
     assert law.update(0.5, 3.0, 1e-3) == pytest.approx(2.0 * 0.5 + 0.1 * 3.0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "finding: the discrete laws leave the sliding band. The proof needs N_Ai N_Ai' = alpha sgn(tau_c) "
-    "for every set, so that W' = 0; with s_A's_A summed over the sets, as printed, the laws give "
-    "N_Ai N_Ai' = alpha sgn(tau_c) s_Ai^2 / s_A's_A, the widths drift to the floor and W' kicks tau_c out"))
-def test_theorem1_sliding_is_maintained_after_reaching():
+SLIDING_FINDINGS = {
+    "printed": "finding: the discrete laws leave the sliding band (measured: |tau_c| peaks at 3.6 eta after "
+               "reaching it). The proof needs N_Ai N_Ai' = alpha sgn(tau_c) for every set, so that W' = 0; with "
+               "s_A's_A summed over the sets, as printed, the laws give N_Ai N_Ai' = alpha sgn(tau_c) s_Ai^2 / s_A's_A, "
+               "the widths drift to the floor and W' kicks tau_c out",
+    "per-set": "finding: the per-set width law, which gives N_Ai N_Ai' = alpha sgn(tau_c) exactly in continuous "
+               "time, leaves the band too (measured: 3.5 eta). The centre law drives s_i = x - c_i to zero "
+               "exponentially, so sigma_i^3/s_i^2 grows without bound, the widths hit their floor and the explicit "
+               "Euler step of N_i (N_i' = alpha sgn sigma_i/s_i) is far from the continuous identity: the proof's "
+               "W' = 0 does not survive the discretization at 1 ms",
+}
+
+
+@pytest.mark.parametrize("width_law", [pytest.param(law, marks=pytest.mark.xfail(strict=True, reason=reason))
+                                       for law, reason in SLIDING_FINDINGS.items()])
+def test_theorem1_sliding_is_maintained_after_reaching(width_law):
     rng = np.random.default_rng(0)
     alpha, B, dt, delta = 1.0, 0.5, 1e-3, 0.05
     fnn = FuzzyNeuralNetwork(sorted(rng.uniform(-1, 1, 3)), rng.uniform(0.3, 2, 3), sorted(rng.uniform(-2, 2, 3)),
-                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3)
+                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3, width_law=width_law)
     fnn.consequents = list(rng.uniform(-1, 1, 9))
     eta = delta * (alpha + B) / (alpha - B)
     history = []
@@ -290,3 +310,60 @@ def test_theorem1_sliding_is_maintained_after_reaching():
     history = np.array(history)
     reached = int(np.argmax(history < eta))
     assert history[reached:].max() < 1.05 * eta
+
+
+def test_per_set_width_law_gives_the_proofs_identity_for_every_set():
+    """Continuous-time identity the proof uses: N_i N_i' = alpha sgn(tau_c) per set, under the per-set law only."""
+    fnn_p = make_fnn(ca=(-1.0, 0.2, 1.0), sa=(0.7, 0.5, 1.3))
+    fnn_s = FuzzyNeuralNetwork([-1.0, 0.2, 1.0], [0.7, 0.5, 1.3], [-2.0, 0.0, 2.0], [2.0, 2.0, 2.0], 1.0, 0.05,
+                               sigma_floor=1e-3, width_law="per-set")
+    x, x_dot, tau_c, dt = 0.4, 0.3, 1.5, 1e-8  # a tiny step: the Euler update is the derivative
+    gain = 1.0 * smooth_sign(tau_c, 0.05)
+    for fnn, per_set in ((fnn_p, False), (fnn_s, True)):
+        n_before = [(x - c) / s for c, s in zip(fnn.centres_a, fnn.widths_a)]
+        fnn.output(x, 0.0)
+        fnn.adapt(x, 0.0, x_dot, 0.0, tau_c, dt)
+        n_after = [(x + x_dot * dt - c) / s for c, s in zip(fnn.centres_a, fnn.widths_a)]
+        products = [n * (m - n) / dt for n, m in zip(n_before, n_after)]
+        if per_set:
+            np.testing.assert_allclose(products, gain, rtol=1e-6)
+        else:
+            assert max(abs(p - gain) for p in products) > 0.1  # the printed law's s_i^2 / s's factor
+
+
+def test_dead_zone_freezes_every_parameter():
+    config = ControllerConfig(kind="pid-fnn", learning_dead_zone=0.3)
+    fnn = FuzzyNeuralNetwork.from_config(config)
+    before = fnn.parameters()
+    fnn.output(0.1, 0.2)
+    fnn.adapt(0.1, 0.2, 5.0, -3.0, tau_c=0.299, dt=1e-3)  # inside: even the centres' x' term waits
+    assert fnn.parameters() == before
+    fnn.adapt(0.1, 0.2, 5.0, -3.0, tau_c=-0.3, dt=1e-3)  # |tau_c| = d is outside
+    assert fnn.parameters() != before
+
+
+@pytest.mark.parametrize("settings_", [{"width_law": "per-set"}, {"learning_dead_zone": 0.4},
+                                       {"width_law": "per-set", "learning_dead_zone": 0.1, "learning_rate": 30.0}])
+def test_batch_controller_equals_the_scalar_one_under_the_robust_laws(settings_):
+    from controller.batch import BatchController
+
+    configs = [ControllerConfig(kind="pid-fnn", **settings_), ControllerConfig(kind="pid-fnn")]
+    scalars = [make_controller(c) for c in configs]
+    batch = BatchController(configs)
+    rng = np.random.default_rng(3)
+    for k in range(3000):
+        reference = 1.0 if k < 1500 else 2.0
+        measured = np.array([reference * (1 - math.exp(-k / 400)) + 0.05 * rng.standard_normal()] * 2)
+        tau = batch.step(np.array([reference] * 2), measured, 1e-3)[0]
+        expected = [c.step(reference, m, 1e-3).tau for c, m in zip(scalars, measured)]
+        np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+    assert scalars[0].fnn.parameters() != scalars[1].fnn.parameters()  # the settings did change the learning
+
+
+@pytest.mark.parametrize("settings_, message", [
+    ({"width_law": "sum"}, "'width_law': 'sum' is unknown; allowed: printed, per-set"),
+    ({"learning_dead_zone": -1.0}, "'learning_dead_zone': -1.0 is out of range; allowed: >= 0"),
+])
+def test_robust_settings_are_validated(settings_, message):
+    with pytest.raises(ControllerConfigError, match=re.escape(message)):
+        ControllerConfig(**settings_)
