@@ -31,7 +31,8 @@ import numpy as np
 from controller.batch import BatchController
 
 from .errors import ConfigurationError, FMIStatusError
-from .master import COLUMNS, OMEGA_BOUND, RunResult, noise_std
+from .master import COLUMNS, OMEGA_BOUND, RunResult, result_columns, signal_power
+from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_fmu
 from .scenario import Scenario
 
@@ -87,6 +88,25 @@ def _check_lockstep(scenarios):
                                          "allowed in a batch: multiples of step (run it alone instead)")
 
 
+def _signal_powers(scenarios, kind, fmu_path) -> list[float | None]:
+    """For runs whose SNR is taken against the noise-free signal: that signal's power, from one batch of
+    the distinct noise-free scenarios (None for the others)."""
+    import json
+
+    wanted = [s.snr_db is not None and s.noise_snr_of == "signal" for s in scenarios]
+    if not any(wanted):
+        return [None] * len(scenarios)
+    quiet = {}  # the noise-free scenario's description -> its index in the noise-free batch
+    for s, w in zip(scenarios, wanted):
+        if w:
+            quiet.setdefault(json.dumps(s.without_noise().to_dict(), sort_keys=True), s.without_noise())
+    keys = list(quiet)
+    results = run_batch([quiet[k] for k in keys], kind, fmu_path)
+    by_key = {key: signal_power(r) for key, r in zip(keys, results)}
+    return [by_key[json.dumps(s.without_noise().to_dict(), sort_keys=True)] if w else None
+            for s, w in zip(scenarios, wanted)]
+
+
 def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> list[RunResult]:
     """Run every scenario with the same controller kind and settings, in lockstep (Co-Simulation)."""
     if not scenarios:
@@ -104,11 +124,14 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
         starts = np.array([t for t, _ in s.reference]) - 1e-12
         values = np.array([v for _, v in s.reference])
         reference[:, i] = values[np.searchsorted(starts, time_column, side="right") - 1]
-    sigmas = [noise_std(s) for s in scenarios]
-    noise = np.zeros((n_steps + 1, n))
+    powers = _signal_powers(scenarios, kind, fmu_path)
+    sigmas = [noise_std(s, powers[i]) for i, s in enumerate(scenarios)]
+    noise = np.zeros((n_steps + 1, n))  # on the measurement
+    torque_noise = np.zeros((n_steps + 1, n))  # on the applied torque
     for i, s in enumerate(scenarios):
         if sigmas[i]:
-            noise[:, i] = np.random.default_rng(s.seed).standard_normal(n_steps + 1) * sigmas[i]
+            (noise if s.noise_where == "measurement" else torque_noise)[:, i] = noise_samples(s, sigmas[i])
+    any_torque_noise = bool(torque_noise.any())
     zeta = np.array([s.initial_zeta() for s in scenarios])
     damping = {}  # step index -> [(run, zeta)]
     for i, s in enumerate(scenarios):
@@ -131,7 +154,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
         tau_in = np.zeros(n)
         omega = np.array([p.omega() for p in plants])
         status, stage = ctypes.c_int(), ctypes.c_int()
-        columns = {name: np.empty((n_steps + 1, n)) for name in COLUMNS[1:]}
+        columns = {name: np.empty((n_steps + 1, n)) for name in COLUMNS[1:] + ("tau_applied",)}
         columns["reference"] = reference
         c_omega, c_measured, c_error, c_tau, c_tau_c, c_tau_n, c_zeta = (
             columns[name] for name in ("omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta"))
@@ -139,6 +162,12 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
         active = np.ones(n, dtype=np.uint8)
         diverged_at = [None] * n
         report_every = max(1, min(n_steps // 100, 100))
+        double_p = ctypes.POINTER(ctypes.c_double)
+        # The arrays below are updated in place, so their C pointers are made once, not per step.
+        tau_in_p, omega_p = tau_in.ctypes.data_as(double_p), omega.ctypes.data_as(double_p)
+        active_p = active.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8))
+        status_p, stage_p = ctypes.byref(status), ctypes.byref(stage)
+        all_alive = True
         for k in range(n_steps + 1):
             t = times[k]
             for i, z in damping.get(k, ()):
@@ -148,19 +177,25 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             tau, tau_c, tau_n, error, _ = controller.step(reference[k], measured, h)
             c_omega[k], c_measured[k], c_error[k], c_tau[k], c_tau_c[k], c_tau_n[k], c_zeta[k] = (
                 omega, measured, error, tau, tau_c, tau_n, zeta)
-            bad = alive & ~(np.isfinite(omega) & (np.abs(omega) <= OMEGA_BOUND) & np.isfinite(tau))
-            for i in np.flatnonzero(bad):
-                diverged_at[i] = k
-                alive[i] = False
+            if any_torque_noise:  # what the plant gets over the step
+                tau = tau + torque_noise[k]
+            columns["tau_applied"][k] = tau
+            # |omega| <= bound is False for NaN too; one reduction each in the common case that all is well
+            if not (all_alive and (np.abs(omega) <= OMEGA_BOUND).all() and np.isfinite(tau).all()):
+                bad = alive & ~(np.isfinite(omega) & (np.abs(omega) <= OMEGA_BOUND) & np.isfinite(tau))
+                for i in np.flatnonzero(bad):
+                    diverged_at[i] = k
+                    alive[i] = False
+                all_alive = bool(alive.all())
+                active[:] = alive
             if k == n_steps or not alive.any():
                 break
-            tau_in[:] = np.where(alive, tau, 0.0)
-            active[:] = alive
+            if all_alive:
+                tau_in[:] = tau
+            else:
+                tau_in[:] = np.where(alive, tau, 0.0)
             failed = exchange(n, components, pointers[0], pointers[1], pointers[2], vr_tau, vr_omega,
-                              tau_in.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), t, times[k + 1] - t,
-                              omega.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                              active.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)), ctypes.byref(status),
-                              ctypes.byref(stage))
+                              tau_in_p, t, times[k + 1] - t, omega_p, active_p, status_p, stage_p)
             if failed:
                 raise FMIStatusError(f"{_STAGES[stage.value]} (batch run {failed - 1})", status.value, t)
             if progress is not None and k % report_every == 0:
@@ -176,10 +211,11 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     held = controller.theorem1_condition_held
     for i, s in enumerate(scenarios):
         last = diverged_at[i] if diverged_at[i] is not None else k
-        data = {"time": time_column[:last + 1], **{name: columns[name][:last + 1, i] for name in COLUMNS[1:]}}
-        result = RunResult(scenario=s, kind=kind, mode="cs", columns=COLUMNS, _rows=None, data=data,
-                           controller_settings=asdict(configs[i]),
-                           noise_std=sigmas[i], fmu_guid=plants[0].guid, wall_time=wall / n,
+        names = result_columns(s)
+        data = {"time": time_column[:last + 1], **{name: columns[name][:last + 1, i] for name in names[1:]}}
+        result = RunResult(scenario=s, kind=kind, mode="cs", columns=names, _rows=None, data=data,
+                           controller_settings=asdict(configs[i]), noise_std=sigmas[i],
+                           noise_signal_power=powers[i], fmu_guid=plants[0].guid, wall_time=wall / n,
                            theorem1_condition_held=held[i], max_abs_tau_rate=float(controller.max_abs_tau_rate[i]))
         if diverged_at[i] is not None:
             result.diverged = True

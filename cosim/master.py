@@ -1,8 +1,8 @@
 """The master algorithm: sample, control, hold, advance; one row per communication step.
 
 Per step k (t_k = k h):
-  read omega(t_k) -> add measurement noise -> controller -> set tau (held over the step)
-  -> advance the FMU to t_k + h, applying any damping change at its exact time.
+  read omega(t_k) -> add measurement noise -> controller -> set tau (+ torque noise; held over
+  the step) -> advance the FMU to t_k + h, applying any damping change at its exact time.
 """
 
 from __future__ import annotations
@@ -16,12 +16,14 @@ import numpy as np
 from controller import make_controller
 
 from .errors import FMIStatusError, SimulationDiverged
+from .noise import noise_samples, noise_std, signal_column
 from .plant_fmu import PlantFMU
 from .scenario import Scenario
 
-__all__ = ["COLUMNS", "OMEGA_BOUND", "RunResult", "noise_std", "run", "schedule_value"]
+__all__ = ["COLUMNS", "OMEGA_BOUND", "RunResult", "noise_std", "result_columns", "run", "schedule_value"]
 
 COLUMNS = ("time", "reference", "omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta")
+TORQUE_NOISE_COLUMNS = ("tau_applied",)  # with torque noise: tau + the noise, what the plant got [N.m]
 OMEGA_BOUND = 1e3  # rad/s: far beyond any physical rolling rate of this robot; past it the run has diverged
 _EVENT_TOLERANCE = 1e-12  # s
 
@@ -51,6 +53,7 @@ class RunResult:
     fmu_guid: str = ""
     controller_settings: dict = field(default_factory=dict)
     noise_std: float = 0.0
+    noise_signal_power: float | None = None  # the noise-free signal's mean square, where snr_of = "signal"
 
     @property
     def rows(self) -> list:
@@ -76,19 +79,16 @@ def schedule_value(schedule, t: float, default: float) -> float:
     return value
 
 
-def noise_std(scenario: Scenario) -> float:
-    """Standard deviation [rad/s] of the measurement noise for the scenario's SNR.
+def result_columns(scenario: Scenario) -> tuple[str, ...]:
+    """The leading columns of a run of this scenario (the FNN's parameters may follow)."""
+    torque_noise = scenario.snr_db is not None and scenario.noise_where == "torque"
+    return COLUMNS + (TORQUE_NOISE_COLUMNS if torque_noise else ())
 
-    SNR_dB = 10 log10(P_signal / sigma^2), with P_signal the time-averaged power (mean
-    square) of the reference omega_d over [0, stop_time]: the signal the output is meant
-    to follow, known before the run, so the noise level does not depend on the controller.
-    """
-    if scenario.snr_db is None:
-        return 0.0
-    bounds = [t for t, _ in scenario.reference] + [scenario.stop_time]
-    power = sum(v * v * (bounds[k + 1] - bounds[k]) for k, (_, v) in enumerate(scenario.reference))
-    power /= scenario.stop_time
-    return math.sqrt(power / 10 ** (scenario.snr_db / 10))
+
+def signal_power(result: RunResult) -> float:
+    """Mean square over the sampling instants of the signal the scenario's noise is added to."""
+    values = result.array(signal_column(result.scenario))
+    return float(np.mean(values * values))
 
 
 def _parameter_columns(fnn) -> tuple[str, ...]:
@@ -129,16 +129,23 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     config = scenario.controller_config(kind)
     controller = make_controller(config)
     fnn = controller.fnn
-    columns = COLUMNS + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())
-    log_fnn = len(columns) > len(COLUMNS)
-    result = RunResult(scenario=scenario, kind=kind, mode=mode, columns=columns,
-                       controller_settings=asdict(config), noise_std=noise_std(scenario))
+    leading = result_columns(scenario)
+    columns = leading + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())
+    log_fnn = len(columns) > len(leading)
+    power = None
+    if scenario.snr_db is not None and scenario.noise_snr_of == "signal":  # awgn 'measured': a noise-free run first
+        power = signal_power(run(scenario.without_noise(), kind, fmu_path, mode, substeps=substeps, solver=solver,
+                                 stop_requested=stop_requested))
+    result = RunResult(scenario=scenario, kind=kind, mode=mode, columns=columns, controller_settings=asdict(config),
+                       noise_std=noise_std(scenario, power), noise_signal_power=power)
     h, n_steps = scenario.step, scenario.steps
     zeta = scenario.initial_zeta()
     damping = list(scenario.damping)
     reference = scenario.reference
-    rng = np.random.default_rng(scenario.seed)
-    noise = (rng.standard_normal(n_steps + 1) * result.noise_std).tolist() if result.noise_std else None
+    samples = noise_samples(scenario, result.noise_std).tolist() if result.noise_std else None
+    noise = samples if scenario.noise_where == "measurement" else None
+    torque_noise = samples if scenario.noise_where == "torque" else None
+    torque_noise_column = len(leading) > len(COLUMNS)
     rows = result.rows
     report_every = max(1, min(n_steps // 100, 100))  # progress and interrupts: every <= 100 steps
 
@@ -166,12 +173,14 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
                 measured = omega + noise[k] if noise else omega
                 omega_d = reference_at[k]
                 tau, tau_c, tau_n, error, _ = step_controller(omega_d, measured, h)
+                row = (t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta)
+                if torque_noise_column:
+                    tau = tau + torque_noise[k] if torque_noise else tau  # what the plant gets over the step
+                    row += (tau,)
                 if log_fnn:
                     p = fnn.parameters()
-                    append((t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta)
-                           + tuple(p["c_a"] + p["sigma_a"] + p["c_b"] + p["sigma_b"] + p["f"]))
-                else:
-                    append((t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta))
+                    row += tuple(p["c_a"] + p["sigma_a"] + p["c_b"] + p["sigma_b"] + p["f"])
+                append(row)
                 if not (isfinite(omega) and -OMEGA_BOUND <= omega <= OMEGA_BOUND and isfinite(tau)):
                     raise SimulationDiverged(
                         f"the run diverged at t = {t:.6g} s (omega = {omega:.6g} rad/s, tau = {tau:.6g} N.m; "

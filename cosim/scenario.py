@@ -7,7 +7,8 @@ A scenario file has these sections (all but [simulation] and [reference] optiona
     [initial]     initial state: theta, alpha [rad], theta_dot, alpha_dot [rad/s]
     [reference]   steps = [[t, omega_d], ...]: piecewise-constant omega_d [rad/s] from t [s] on; first t = 0
     [damping]     steps = [[t, zeta], ...]: zeta [N.m.s/rad] changes at t [s] (before the first: plant.zeta)
-    [noise]       snr_db (> 0), seed (integer >= 0): white Gaussian noise on the measured omega
+    [noise]       snr_db (> 0), seed (integer >= 0), where ("measurement" | "torque"),
+                  snr_of ("reference" | "signal"), hold [s]: white Gaussian noise (see cosim.noise)
     [controller]  any ControllerConfig setting but `kind` (chosen on the command line)
 """
 
@@ -25,6 +26,7 @@ from controller import ControllerConfig, ControllerConfigError
 from plant_model import PARAMETER_NAMES, ParameterError, RobotParameters
 
 from .errors import ConfigurationError
+from .noise import NOISE_WHERE, SNR_OF
 
 __all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario"]
 
@@ -37,7 +39,7 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "initial": STATE_KEYS,
     "reference": ("steps",),
     "damping": ("steps",),
-    "noise": ("snr_db", "seed"),
+    "noise": ("snr_db", "seed", "where", "snr_of", "hold"),
     "controller": _CONTROLLER_KEYS,
 }
 _REQUIRED = {"simulation": ("stop_time", "step"), "reference": ("steps",)}
@@ -62,9 +64,15 @@ class Scenario:
     reference, damping : tuple of (t, value)
         Piecewise-constant schedules.
     snr_db : float or None
-        Output signal-to-noise ratio [dB]; None for no noise.
+        Signal-to-noise ratio [dB]; None for no noise.
     seed : int
         Noise seed.
+    noise_where : {"measurement", "torque"}
+        Where the noise enters: the measured omega, or the torque applied to the plant.
+    noise_snr_of : {"reference", "signal"}
+        The power the SNR is taken against (see `cosim.noise`).
+    noise_hold : float or None
+        How long each draw is held [s]; None for one sampling period.
     controller : dict
         Settings that override the controller defaults.
     """
@@ -80,6 +88,9 @@ class Scenario:
     snr_db: float | None = None
     seed: int = 0
     controller: dict = field(default_factory=dict)
+    noise_where: str = "measurement"
+    noise_snr_of: str = "reference"
+    noise_hold: float | None = None
 
     @property
     def steps(self) -> int:
@@ -92,6 +103,12 @@ class Scenario:
     def initial_zeta(self) -> float:
         return self.parameters().zeta
 
+    def without_noise(self) -> "Scenario":
+        """The same scenario with no noise (seed 0: every seed has the same noise-free run)."""
+        from dataclasses import replace
+
+        return replace(self, snr_db=None, seed=0)
+
     def controller_config(self, kind: str) -> ControllerConfig:
         return ControllerConfig(kind=kind, **self.controller)
 
@@ -99,7 +116,8 @@ class Scenario:
         return {"name": self.name, "source": self.source, "stop_time": self.stop_time, "step": self.step,
                 "plant": dict(self.plant), "initial": dict(self.initial),
                 "reference": [list(s) for s in self.reference], "damping": [list(s) for s in self.damping],
-                "snr_db": self.snr_db, "seed": self.seed, "controller": dict(self.controller)}
+                "snr_db": self.snr_db, "seed": self.seed, "noise_where": self.noise_where,
+                "noise_snr_of": self.noise_snr_of, "noise_hold": self.noise_hold, "controller": dict(self.controller)}
 
 
 def _suggest(word: str, choices) -> str:
@@ -206,6 +224,7 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
     seed = noise.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise r.fail("[noise] seed", f"{seed!r} is not allowed; allowed: an integer >= 0")
+    where, snr_of, hold = _noise_reading(r, noise, snr_db, step, stop_time)
 
     controller = dict(data.get("controller", {}))
     try:
@@ -217,7 +236,33 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
         raise r.fail("[controller]", str(exc)) from None
 
     return Scenario(name=name, source=source, stop_time=stop_time, step=step, reference=reference, plant=plant,
-                    initial=initial, damping=damping, snr_db=snr_db, seed=seed, controller=controller)
+                    initial=initial, damping=damping, snr_db=snr_db, seed=seed, controller=controller,
+                    noise_where=where, noise_snr_of=snr_of, noise_hold=hold)
+
+
+def _noise_reading(r: _Reader, noise: dict, snr_db, step: float, stop_time: float):
+    """[noise] where, snr_of, hold: validated, with the defaults that depend on each other."""
+    for key in ("where", "snr_of", "hold"):
+        if key in noise and snr_db is None:
+            raise r.fail(f"[noise] {key}", "given without snr_db, so there is no noise for it to describe; "
+                                           "allowed: only together with [noise] snr_db")
+    where = noise.get("where", "measurement")
+    if where not in NOISE_WHERE:
+        raise r.fail("[noise] where", f"{where!r} is unknown; allowed: {', '.join(map(repr, NOISE_WHERE))}")
+    snr_of = noise.get("snr_of", "reference" if where == "measurement" else "signal")
+    if snr_of not in SNR_OF:
+        raise r.fail("[noise] snr_of", f"{snr_of!r} is unknown; allowed: {', '.join(map(repr, SNR_OF))}")
+    if where == "torque" and snr_of == "reference":
+        raise r.fail("[noise] snr_of", "'reference' has no meaning for torque noise (the reference is a speed); "
+                                       "allowed with where = 'torque': 'signal'")
+    hold = None
+    if "hold" in noise:
+        rule = "a multiple of [simulation] step, from step to stop_time [s]"
+        hold = r.real("noise", "hold", noise["hold"], "a number > 0")
+        ratio = hold / step
+        if ratio < 1 - 1e-9 or hold > stop_time or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise r.fail("[noise] hold", f"{hold!r} is not allowed with step {step!r}; allowed: {rule}")
+    return where, snr_of, hold
 
 
 def load_scenario(name_or_path: str) -> Scenario:
