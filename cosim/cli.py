@@ -169,35 +169,85 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from cosim.apps.reproduce import reproduce
 
+    from cosim.apps.reproduce import PROFILES
+
+    if args.profile not in PROFILES:
+        raise UsageError(f"--profile: '{args.profile}' is unknown; allowed: {', '.join(PROFILES)}")
+    if not 2 <= args.noise_seeds <= 10_000:
+        raise UsageError(f"--noise-seeds: {args.noise_seeds} is out of range; allowed: an integer from 2 to 10000")
     fmu_path = _resolve_fmu(args.fmu)
-    outcome = reproduce(args.out, fmu_path, args.mode)
+    outcome = reproduce(args.out, fmu_path, args.mode, profile=args.profile, noise_study=args.noise_study,
+                        noise_seeds=args.noise_seeds)
     claims = outcome["claims"]
     held = sum(c["reproduced"] for c in claims)
-    print(f"{args.out}: 8 runs, metrics.csv, report.md; {held} of {len(claims)} claims of the paper reproduced")
+    print(f"{args.out}: 8 runs, {args.noise_seeds} noise seeds x 2, metrics.csv, report.md (profile {args.profile}); "
+          f"{held} of {len(claims)} claims of the paper reproduced")
     for c in claims:
         print(f"  [{'yes' if c['reproduced'] else ' no'}] {c['claim']}")
     return 0
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from cosim.results import check_output_path, csv_bytes, atomic_write
-    from cosim.scenario import load_scenario
+    if args.what == "noise":
+        return _study_noise(args)
+    if args.seeds is not None or args.workers is not None:
+        raise UsageError("--seeds and --workers belong to 'study noise'; 'study learning-rate' takes --rates")
     from cosim.apps.studies import STUDY_COLUMNS, learning_rate_study
+    from cosim.results import atomic_write, check_output_path, csv_bytes
+    from cosim.scenario import load_scenario
 
     out = check_output_path(args.out) if args.out else None
+    rates_text = args.rates or DEFAULT_RATES
     try:
-        rates = [float(r) for r in args.rates.split(",")]
+        rates = [float(r) for r in rates_text.split(",")]
     except ValueError:
-        raise UsageError(f"--rates: '{args.rates}' is not a comma-separated list of numbers") from None
+        raise UsageError(f"--rates: '{rates_text}' is not a comma-separated list of numbers") from None
     if not all(math.isfinite(r) and r > 0 for r in rates):
-        raise UsageError(f"--rates: '{args.rates}' has values that are not > 0")
-    rows = learning_rate_study(load_scenario(args.scenario), _resolve_fmu(args.fmu), rates)
+        raise UsageError(f"--rates: '{rates_text}' has values that are not > 0")
+    rows = learning_rate_study(load_scenario(args.scenario or "nominal"), _resolve_fmu(args.fmu), rates)
     print("| " + " | ".join(STUDY_COLUMNS) + " |")
     print("|" + " --- |" * len(STUDY_COLUMNS))
     for row in rows:
         print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
     if out:
         atomic_write(out, csv_bytes(STUDY_COLUMNS, [(r[0], r[1], *r[2:]) for r in rows]).replace(b"'", b""))
+    return 0
+
+
+DEFAULT_RATES = "0.1,0.3,1,3,10,30,100,200,500"
+
+
+def _study_noise(args: argparse.Namespace) -> int:
+    """The noise study: every reading x derivative x learning law, PID beside PID + FNN, N seeds each."""
+    from pathlib import Path
+
+    from cosim.apps.noise_study import noise_study, write_noise_study
+    from cosim.scenario import load_scenario
+
+    if args.rates is not None:
+        raise UsageError("--rates belongs to 'study learning-rate'")
+    seeds = 32 if args.seeds is None else args.seeds
+    if not 2 <= seeds <= 10_000:
+        raise UsageError(f"--seeds: {seeds} is out of range; allowed: an integer from 2 to 10000 (32 or more "
+                         "for the report's verdict)")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise UsageError(f"--workers: {args.workers} is out of range; allowed: 1 to 64")
+    out = Path(args.out or "noise-study")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} exists and is not a directory")
+    scenario = load_scenario(args.scenario or "noisy")
+    if scenario.snr_db is None:
+        raise UsageError(f"--scenario: {scenario.source} has no [noise] snr_db; the noise study needs one")
+    fmu_path = _resolve_fmu(args.fmu)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = (lambda message: print(f"spherebot: {message}", file=sys.stderr, flush=True))
+    study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers)
+    written = write_noise_study(study, out)
+    held = [c for c in study["cells"] if c["comparison"]["holds"]]
+    print(f"{out}: {len(study['rows'])} rows in {written['csv'].name}, {written['figure'].name}, "
+          f"{written['report'].name}; the claim holds in {len(held)} of {len(study['cells'])} cells")
+    for c in held:
+        print(f"  holds: {c['reading']} noise, {c['derivative']} derivative, {c['learning']} learning")
     return 0
 
 
@@ -328,14 +378,23 @@ def build_parser() -> argparse.ArgumentParser:
     repro.add_argument("--out", required=True, metavar="DIR", help="directory for the results (created if needed)")
     repro.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
     repro.add_argument("--mode", choices=("me", "cs"), default="cs", help="master mode (default cs)")
+    repro.add_argument("--profile", default="paper", metavar="NAME",
+                       help="a reading of the paper's set-up for all four scenarios: paper (default), actuator-noise")
+    repro.add_argument("--noise-seeds", type=int, default=32, metavar="N",
+                       help="seeds the noise claim is judged over (default 32)")
+    repro.add_argument("--noise-study", action="store_true",
+                       help="also run the noise study (every reading and variant, about a minute) into the report")
     repro.set_defaults(handler=_cmd_reproduce)
 
-    study = sub.add_parser("study", help="parameter studies; 'learning-rate': the sensitivity behind the default")
-    study.add_argument("what", choices=("learning-rate",), help="the study to run")
-    study.add_argument("--scenario", default="nominal", metavar="NAME|FILE", help="scenario (default nominal)")
-    study.add_argument("--rates", default="0.1,0.3,1,3,10,30,100,200,500", metavar="A,B,...",
-                       help="learning rates to try [N.m/s]")
-    study.add_argument("--out", metavar="FILE.csv", help="also write the table as CSV")
+    study = sub.add_parser("study", help="studies: 'learning-rate' (the default alpha), 'noise' (the noise claim)")
+    study.add_argument("what", choices=("learning-rate", "noise"), help="the study to run")
+    study.add_argument("--scenario", metavar="NAME|FILE", help="scenario (default: nominal; noise: noisy)")
+    study.add_argument("--rates", metavar="A,B,...",
+                       help=f"learning-rate: learning rates to try [N.m/s] (default {DEFAULT_RATES})")
+    study.add_argument("--seeds", type=int, metavar="N", help="noise: seeds per cell (default 32)")
+    study.add_argument("--workers", type=int, metavar="N", help="noise: processes (default: one per core)")
+    study.add_argument("--out", metavar="FILE.csv|DIR",
+                       help="learning-rate: also write the table as CSV; noise: the folder (default noise-study)")
     study.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     study.set_defaults(handler=_cmd_study)
 

@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-__all__ = ["METRIC_NAMES", "SETTLING_BAND", "run_metrics", "segment_metrics", "segments", "takeover_ratios"]
+__all__ = ["METRIC_NAMES", "NOISE_METRIC_NAMES", "SETTLING_BAND", "mean_interval", "moving_average", "noise_run_metrics",
+           "noise_segment_metrics", "run_metrics", "segment_metrics", "segments", "takeover_ratios"]
 
 METRIC_NAMES = ("steady_state_error", "rise_time", "overshoot", "settling_time", "iae")
 SETTLING_BAND = 0.02
@@ -72,3 +73,76 @@ def takeover_ratios(result) -> list[float]:
         rms_n = math.sqrt(float(np.mean(tau_n[window] ** 2)))
         ratios.append(math.sqrt(float(np.mean(tau_c[window] ** 2))) / rms_n if rms_n > 0 else math.inf)
     return ratios
+
+
+# Measures that mean something under noise. A 2 % band on the raw true omega is one no noisy
+# loop meets, so settling and rise are read off a centred moving average of the true omega,
+# and the step is taken between the references (the noisy omega at a segment's start is not a level).
+NOISE_METRIC_NAMES = ("iae", "rms_error_tail", "rise_time_ma", "settling_time_ma", "rms_torque")
+MOVING_AVERAGE_WINDOW = 0.5  # s, centred, within the segment (shorter at its ends)
+NOISE_SETTLING_BAND = 0.05  # of |step|, around the reference, for the moving average
+TAIL_WINDOW = 2.0  # s: the RMS error over each segment's last 2 s
+
+
+def moving_average(values: np.ndarray, samples: int) -> np.ndarray:
+    """Centred mean over `samples` points, the window cut to the array at its ends."""
+    half = samples // 2
+    csum = np.concatenate(([0.0], np.cumsum(values)))
+    index = np.arange(len(values))
+    lo, hi = np.maximum(index - half, 0), np.minimum(index + half + 1, len(values))
+    return (csum[hi] - csum[lo]) / (hi - lo)
+
+
+def noise_segment_metrics(time, reference, omega, tau, start, end, reference_before) -> dict[str, float]:
+    """Measures of one reference segment of a noisy run, on the true omega.
+
+    iae [rad]; rms_error_tail: RMS of omega_d - omega over the segment's last TAIL_WINDOW [rad/s];
+    rise_time_ma: 10 % to 90 % of the step omega_d - reference_before, on the moving average [s];
+    settling_time_ma: from the segment's start until the moving average last enters, and stays in,
+    omega_d +- NOISE_SETTLING_BAND |step| [s] (NaN: outside at the segment's end);
+    rms_torque: RMS of the controller's torque over the segment [N.m].
+    """
+    t = time[start:end] - time[start]
+    w = omega[start:end]
+    target = float(reference[start])
+    e = target - w
+    h = float(time[1] - time[0])
+    tail = t >= t[-1] - TAIL_WINDOW + h / 2
+    result = {"t_start": float(time[start]), "t_end": float(time[end - 1]), "reference": target,
+              "iae": float(np.trapezoid(np.abs(e), t)), "rms_error_tail": float(np.sqrt(np.mean(e[tail] ** 2))),
+              "rms_torque": float(np.sqrt(np.mean(tau[start:end] ** 2)))}
+    change = target - reference_before
+    if change == 0:
+        return {**result, "rise_time_ma": math.nan, "settling_time_ma": 0.0}
+    average = moving_average(w, max(1, int(round(MOVING_AVERAGE_WINDOW / h))))
+    progress = (average - reference_before) / change
+    reached10, reached90 = np.flatnonzero(progress >= 0.1), np.flatnonzero(progress >= 0.9)
+    result["rise_time_ma"] = float(t[reached90[0]] - t[reached10[0]]) if len(reached90) else math.nan
+    outside = np.flatnonzero(np.abs(target - average) > NOISE_SETTLING_BAND * abs(change))
+    if len(outside) == 0:
+        result["settling_time_ma"] = 0.0
+    elif outside[-1] == len(w) - 1:
+        result["settling_time_ma"] = math.nan
+    else:
+        result["settling_time_ma"] = float(t[outside[-1] + 1])
+    return result
+
+
+def noise_run_metrics(time, reference, omega, tau, initial_omega=0.0) -> list[dict[str, float]]:
+    """`noise_segment_metrics` of every reference segment; the first step starts from the initial omega."""
+    spans = segments(time, reference)
+    return [noise_segment_metrics(time, reference, omega, tau, start, end,
+                                  initial_omega if k == 0 else float(reference[spans[k - 1][0]]))
+            for k, (start, end) in enumerate(spans)]
+
+
+def mean_interval(values, confidence: float = 0.95) -> tuple[float, float]:
+    """Mean and the half-width of its Student-t confidence interval (NaN half-width for one value)."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    mean = float(np.mean(x))
+    if len(x) < 2:
+        return mean, math.nan
+    half = float(stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x)))
+    return mean, half

@@ -63,15 +63,59 @@ def test_damping_steps_pid_fnn_settles_within_a_second_and_takes_over(reproduced
         assert rms_c < 0.05 * rms_n
 
 
+def paired_verdict(out):
+    """The noise claim recomputed from noisy_seeds_metrics.csv, independently of the report's code:
+    per segment, PID+FNN - PID over the seeds (never = the segment's 5 s), 95 % t-interval below zero."""
+    from scipy import stats
+
+    frame = pd.read_csv(out / "noisy_seeds_metrics.csv")
+    verdict = {}
+    for measure in ("rise_time_ma", "settling_time_ma", "iae"):
+        smaller = []
+        for segment in (1, 2, 3):
+            rows = frame[frame["segment"] == segment]
+            pid = rows[rows["controller"] == "pid"].sort_values("seed")[measure].fillna(5.0).to_numpy()
+            fnn = rows[rows["controller"] == "pid-fnn"].sort_values("seed")[measure].fillna(5.0).to_numpy()
+            d = fnn - pid
+            upper = d.mean() + stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d))
+            smaller.append(upper < 0)
+        verdict[measure] = all(smaller)
+    return verdict, frame["seed"].nunique()
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "finding: at SNR 20 dB (noise sigma 0.155 rad/s on the reference's power) the paper's unfiltered "
-    "backward-difference derivative turns the noise into torque spikes of several N.m; neither PID nor "
-    "PID + FNN keeps the true omega within the 2 % band, and the FNN's fast learning makes it worse"))
-def test_noisy_pid_fnn_settles_no_later_than_pid(reproduced):
-    pid, fnn = metrics_of(reproduced, "noisy", "pid"), metrics_of(reproduced, "noisy", "pid-fnn")
-    for a, b in zip(fnn, pid):
-        assert not math.isnan(a["settling_time"])
-        assert math.isnan(b["settling_time"]) or a["settling_time"] <= b["settling_time"]
+    "finding: under the literal reading (white noise on the measured omega, SNR 20 dB on the reference's mean "
+    "square, sigma 0.155 rad/s, a new draw every 1 ms) PID + FNN does worse than PID over 32 seeds: the paper's "
+    "backward-difference derivative turns the noise into ~22 N.m RMS of torque, PID's moving-averaged omega "
+    "settles in every seed (about 1 s), PID + FNN's in a few, and its IAE is about 0.7 rad per segment larger"))
+def test_noisy_claim_holds_over_seeds_under_the_literal_reading(reproduced):
+    verdict, seeds = paired_verdict(reproduced)
+    assert seeds >= 32
+    assert all(verdict.values()), verdict
+
+
+def test_report_judges_the_noise_claim_over_seeds_with_intervals(reproduced):
+    verdict, seeds = paired_verdict(reproduced)
+    report = (reproduced / "report.md").read_text()
+    noisy_line = next(line for line in report.splitlines() if line.startswith("| Noise"))
+    assert f"over {seeds} seeds" in noisy_line and "±" in noisy_line
+    assert noisy_line.endswith("| yes |" if all(verdict.values()) else "| **no** |")
+    for label, measure in (("rise", "rise_time_ma"), ("settling", "settling_time_ma"), ("IAE", "iae")):
+        part = noisy_line.split(f"{label} ", 1)[1].split(")")[0]
+        assert part.endswith("(smaller" if verdict[measure] else "(not smaller"), (label, part)
+
+
+def test_the_actuator_noise_profile_reproduces_all_claims(fmu_path, tmp_path):
+    """A reading under which the noise claim holds, with the full claim table, for all four scenarios at once."""
+    assert main(["reproduce", "--out", str(tmp_path), "--fmu", str(fmu_path), "--profile", "actuator-noise"]) == 0
+    verdict, seeds = paired_verdict(tmp_path)
+    assert seeds == 32 and all(verdict.values()), verdict
+    report = (tmp_path / "report.md").read_text()
+    assert "Profile **actuator-noise**" in report and "7 of 7 claims reproduced" in report
+    noisy = pd.read_csv(tmp_path / "noisy_pid-fnn.csv")
+    assert (noisy["omega_measured"] == noisy["omega"]).all() and "tau_applied" in noisy.columns
+    nominal_default = pd.read_csv(tmp_path / "nominal_pid-fnn.csv")  # the profile leaves noise-free runs alone
+    assert len(nominal_default.columns) == 9
 
 
 def test_report_states_each_verdict(reproduced):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -10,12 +11,21 @@ import numpy as np
 
 from ..errors import ConfigurationError, RunFailed
 from ..master import run
-from ..metrics import METRIC_NAMES, run_metrics, takeover_ratios
+from ..metrics import (METRIC_NAMES, MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, run_metrics,
+                       takeover_ratios)
 from ..results import atomic_write, csv_bytes, write_run
 from ..scenario import load_scenario
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
+NOISE_SEEDS = 32  # the noise claim is judged over this many seeds (seed-paired, 95 % intervals)
+# A profile: one reading of the paper's set-up, the same for all four scenarios: scenario -> fields replaced.
+PROFILES = {
+    "paper": ({}, "the literal reading: measurement noise on omega, SNR on the reference's mean square"),
+    "actuator-noise": ({"noisy": {"noise_where": "torque", "noise_snr_of": "signal"}},
+                       "the noise on the applied torque (actuator/process noise), SNR on the noise-free torque's "
+                       "mean square; everything else, the controller included, as the paper's"),
+}
 PAPER_RUNS = (("nominal", "pd"), ("nominal", "pd-fnn"), ("nominal", "pid"), ("nominal", "pid-fnn"),
               ("noisy", "pid"), ("noisy", "pid-fnn"), ("damping-steps", "pid"), ("damping-steps", "pid-fnn"))
 TAKEOVER_RATIO = 0.05  # RMS(tau_c) < 5 % of RMS(tau_n): the network has taken over
@@ -45,16 +55,13 @@ def _fmt(x: float, digits: int = 3) -> str:
     return "never" if isinstance(x, float) and math.isnan(x) else f"{x:.{digits}f}"
 
 
-def evaluate_claims(metrics: dict, takeover: dict, zeta_nominal: float, k_p: float) -> list[dict]:
+def evaluate_claims(metrics: dict, takeover: dict, zeta_nominal: float, k_p: float, noise: dict) -> list[dict]:
     """Each claim of the paper's Section IV beside the measured numbers, with a verdict."""
     def seg(run_key, name):
         return [m[name] for m in metrics[run_key]]
 
     def settles_faster(a, b):  # a settles strictly sooner than b (a "never" is never sooner)
         return all((not math.isnan(x)) and (math.isnan(y) or x < y) for x, y in zip(a, b))
-
-    def no_later(a, b):  # a settles in every segment, and no later than b (both "never" does not count)
-        return all((not math.isnan(x)) and (math.isnan(y) or x <= y) for x, y in zip(a, b))
 
     claims = []
     refs = seg(("nominal", "pd"), "reference")
@@ -84,12 +91,14 @@ def evaluate_claims(metrics: dict, takeover: dict, zeta_nominal: float, k_p: flo
         "measured": f"rise time PID {', '.join(_fmt(x) for x in pid_tr)} s vs PID+FNN "
                     f"{', '.join(_fmt(x) for x in fnn_tr)} s",
         "reproduced": all(a < b for a, b in zip(fnn_tr, pid_tr))})
-    n_pid, n_fnn = seg(("noisy", "pid"), "settling_time"), seg(("noisy", "pid-fnn"), "settling_time")
+    from .noise_study import describe_difference
+
+    comparison = noise["comparison"]
     claims.append({
-        "claim": "Noise (zeta = 0.5, SNR 20 dB): PID + FNN settles, and no later than PID alone (on the true omega)",
-        "measured": f"2 % settling PID {', '.join(_fmt(x) for x in n_pid)} s vs PID+FNN "
-                    f"{', '.join(_fmt(x) for x in n_fnn)} s ('never': outside the band at the segment's end)",
-        "reproduced": no_later(n_fnn, n_pid)})
+        "claim": f"Noise (zeta = 0.5, SNR 20 dB; {noise['reading']}): PID + FNN has a smaller rise time, settling time "
+                 f"and IAE than PID alone, over {noise['seeds']} seeds",
+        "measured": "seed-paired PID+FNN − PID, mean ± 95 % interval per segment: " + describe_difference(comparison),
+        "reproduced": comparison["holds"]})
     d_pid, d_fnn = seg(("damping-steps", "pid"), "settling_time"), seg(("damping-steps", "pid-fnn"), "settling_time")
     claims.append({
         "claim": "Damping steps: PID + FNN settles in under 1 s after each change, faster than PID alone "
@@ -169,17 +178,44 @@ def _figures(out: Path, results: dict) -> list[str]:
     return written
 
 
-def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr) -> dict:
-    """Run the paper's eight runs into out_dir; write metrics.csv, figures and report.md."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigurationError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    progress = _Progress(len(PAPER_RUNS), stream)
+def _profiled(scenario, profile: str):
+    import dataclasses
+
+    changes = PROFILES[profile][0].get(scenario.name, {})
+    return dataclasses.replace(scenario, **changes) if changes else scenario
+
+
+def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS) -> dict:
+    """The noisy scenario under PID and PID + FNN over `seeds` seeds (lockstep batches), compared seed-paired."""
+    import dataclasses
+
+    from ..batch import run_batch
+    from ..metrics import noise_run_metrics
+    from .noise_study import compare_runs
+
+    base = _profiled(load_scenario("noisy"), profile)
+    spans = [(t, base.reference[k + 1][0] if k + 1 < len(base.reference) else base.stop_time)
+             for k, (t, _) in enumerate(base.reference)]
+    per_kind, rows = {}, []
+    for kind in ("pid", "pid-fnn"):
+        runs = []
+        for seed, r in enumerate(run_batch([dataclasses.replace(base, seed=s) for s in range(seeds)], kind, fmu_path)):
+            if not r.complete:
+                raise RunFailed(f"noisy with {kind}, seed {seed}: {r.message}")
+            ms = noise_run_metrics(r.array("time"), r.array("reference"), r.array("omega"), r.array("tau"))
+            runs.append(ms)
+            rows.extend((kind, seed, k + 1, *(m[n] for n in NOISE_METRIC_NAMES)) for k, m in enumerate(ms))
+        per_kind[kind] = runs
+    return {"comparison": compare_runs(per_kind["pid"], per_kind["pid-fnn"], spans), "seeds": seeds, "rows": rows,
+            "reading": PROFILES[profile][1].split(":")[0] if profile == "paper" else f"profile {profile}"}
+
+
+def _runs(out, fmu_path, mode, profile, noise_seeds, progress, pending, stream):
+    """The eight runs (CSV + sidecar each), metrics.csv, and the seed batches' outcome."""
     results, metrics, takeover = {}, {}, {}
     for scenario_name, kind in PAPER_RUNS:
         progress.start(f"{scenario_name} {kind}")
-        scenario = load_scenario(scenario_name)
+        scenario = _profiled(load_scenario(scenario_name), profile)
         result = run(scenario, kind, fmu_path, mode, progress=progress)
         write_run(out / f"{scenario_name}_{kind}.csv", result, fmu_path)
         if not result.complete:
@@ -194,12 +230,53 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr) -> dict:
             for (s, k), ms in metrics.items() for i, m in enumerate(ms)]
     atomic_write(out / "metrics.csv", csv_bytes(columns, [tuple(map(str, r[:3])) + r[3:] for r in rows])
                  .replace(b"'", b""))
+    print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream, flush=True)
+    noise = pending.result() if pending is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
+    return noise, results, metrics, takeover
+
+
+def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: str = "paper",
+              noise_study: bool = False, noise_seeds: int = NOISE_SEEDS, workers=None) -> dict:
+    """Run the paper's eight runs into out_dir; write metrics.csv, figures and report.md.
+
+    The noise claim is judged over `noise_seeds` seeds; `profile` picks a reading of the set-up
+    (PROFILES); `noise_study` also runs `spherebot study noise` into out_dir and adds its section.
+    """
+    if profile not in PROFILES:
+        raise ConfigurationError(f"--profile: {profile!r} is unknown; allowed: {', '.join(PROFILES)}")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    progress = _Progress(len(PAPER_RUNS), stream)
+    pool = pending = None
+    if (os.cpu_count() or 1) >= 2:  # the seed batches on another core while this one runs the eight runs
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        pending = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
+    try:
+        noise, results, metrics, takeover = _runs(out, fmu_path, mode, profile, noise_seeds, progress, pending, stream)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    atomic_write(out / "noisy_seeds_metrics.csv", csv_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
+                                                            noise["rows"]).replace(b"'", b""))
     figures = _figures(out, results)
     nominal = load_scenario("nominal")
     k_p = nominal.controller_config("pd").k_p
-    claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p)
-    atomic_write(out / "report.md", _report(claims, metrics, figures, results, mode).encode())
-    return {"claims": claims, "metrics": metrics, "results": results}
+    claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p, noise)
+    study_section = None
+    if noise_study:
+        from .noise_study import noise_study as run_noise_study, write_noise_study
+
+        study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
+                                progress=lambda m: print(f"noise study: {m}", file=stream, flush=True), workers=workers)
+        study_section = write_noise_study(study, out)["section"]
+    atomic_write(out / "report.md", _report(claims, metrics, figures, results, mode, profile, noise,
+                                            study_section).encode())
+    return {"claims": claims, "metrics": metrics, "results": results, "noise": noise}
 
 
 def _noise_note(results) -> str:
@@ -207,6 +284,12 @@ def _noise_note(results) -> str:
     import math
 
     pid, fnn = results[("noisy", "pid")], results[("noisy", "pid-fnn")]
+    if pid.scenario.noise_where == "torque":
+        parts = [f"{name}: RMS torque {math.sqrt(float(np.mean(r.array('tau') ** 2))):.3g} N.m"
+                 for name, r in (("PID", pid), ("PID + FNN", fnn))]
+        return (f"The applied torque carries white noise of standard deviation {pid.noise_std:.4g} N.m (SNR 20 dB on "
+                f"the noise-free torque's mean square, {pid.noise_signal_power:.4g} N^2.m^2); the controller "
+                "measures omega without noise. Over the run: " + "; ".join(parts) + ".")
     t = pid.array("time")
     quiet = (t > 4.0) & (t < 5.0)  # the last second of the first segment
     sigma = pid.noise_std
@@ -225,7 +308,7 @@ def _noise_note(results) -> str:
             + "; ".join(parts) + ".")
 
 
-def _report(claims, metrics, figures, results, mode) -> str:
+def _report(claims, metrics, figures, results, mode, profile, noise, study_section) -> str:
     any_result = next(iter(results.values()))
     settings = {k: any_result.controller_settings[k] for k in ("k_p", "k_d", "pi_proportional", "pi_integral",
                                                                "learning_rate", "delta", "derivative_time_constant")}
@@ -233,7 +316,10 @@ def _report(claims, metrics, figures, results, mode) -> str:
              f"Eight co-simulation runs of `SphericalRobot.fmu` ({mode.upper()}), 1 ms sampling, 15 s each. "
              "One controller configuration for every scenario: " + ", ".join(f"{k} = {v:g}" for k, v in settings.items())
              + ". Metrics on the true omega, per reference segment (0-5, 5-10, 10-15 s); 2 % settling band of each "
-             "segment's step; see `metrics.csv` and the runs' CSVs beside this report.", "",
+             "segment's step; see `metrics.csv` and the runs' CSVs beside this report. "
+             f"Profile **{profile}**: {PROFILES[profile][1]}. The noise claim is judged over {noise['seeds']} "
+             "seeds on measures that mean something under noise (see the noise section); its per-seed rows are "
+             "in `noisy_seeds_metrics.csv`.", "",
              "## The paper's claims beside our numbers", "",
              "| claim | measured | reproduced |", "| --- | --- | --- |"]
     for c in claims:
@@ -243,7 +329,19 @@ def _report(claims, metrics, figures, results, mode) -> str:
     if failed:
         lines += ["", "Not reproduced: " + "; ".join(c["claim"] for c in failed) + ". The numbers above are what the "
                   "honest implementation gives; nothing was tuned per case."]
-    lines += ["", "## The noise, measured", "", _noise_note(results), "", "## Metrics", "", "| scenario | controller | segment | steady-state error [rad/s] | rise [s] | "
+    from .noise_study import comparison_table
+
+    lines += ["", "## The noise, measured", "", _noise_note(results), "",
+              f"Over {noise['seeds']} seeds ({noise['reading']}), on the true omega; rise and settling on a centred "
+              f"{MOVING_AVERAGE_WINDOW:g} s moving average, band ±{NOISE_SETTLING_BAND:.0%} of the step, never settled "
+              "= the segment's length in the means and differences:", ""]
+    lines += comparison_table(noise["comparison"], noise["seeds"]) + [""]
+    if study_section:
+        lines += [study_section.replace("\n## ", "\n### ", 1).replace("## Noise", "## Noise study", 1)]
+    else:
+        lines += ["Every noise reading and robust-learning variant, and where the claim holds: "
+                  "`spherebot reproduce --noise-study` (or `spherebot study noise`; about a minute).", ""]
+    lines += ["## Metrics", "", "| scenario | controller | segment | steady-state error [rad/s] | rise [s] | "
               "overshoot [%] | 2 % settling [s] | IAE [rad] |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for (s, k), ms in metrics.items():
         for i, m in enumerate(ms):
