@@ -351,7 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--rebuild", action="store_true", help="rebuild even if the cached FMU is current")
     build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, help="FMI 2.0 (default) or 3.0")
     build.add_argument("--platforms", default="linux64", metavar="P,Q",
-                       help="binaries to carry: linux64,win64,darwin64 (win64, darwin64 need the 'cross' extra: zig)")
+                       help="binaries to carry: linux64,win64,darwin64,aarch64-linux,aarch64-darwin (all but linux64 "
+                            "need the 'cross' extra: zig)")
     build.set_defaults(handler=_cmd_build_fmu)
 
     validate = sub.add_parser("validate", help="validate any FMU with FMPy's checks; exit 1 on problems")

@@ -18,9 +18,11 @@ FMU_FILENAME = f"{MODEL_NAME}.fmu"
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden")
 SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
                   "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
-# Platform -> (zig target, library suffix). linux64 is built by the system compiler.
+# Platform -> (zig target, library suffix). linux64 is built by the system compiler. The names are FMI 2.0's
+# platform folders; beyond x86, FMI 2.0.4 names them by FMI 3.0's platform tuples, which FMI 3.0 uses for all.
 PLATFORMS = {"linux64": ("x86_64-linux-gnu", ".so"), "win64": ("x86_64-windows-gnu", ".dll"),
-             "darwin64": ("x86_64-macos", ".dylib")}
+             "darwin64": ("x86_64-macos", ".dylib"), "aarch64-linux": ("aarch64-linux-gnu", ".so"),
+             "aarch64-darwin": ("aarch64-macos", ".dylib")}
 
 
 @dataclass(frozen=True)
@@ -35,11 +37,15 @@ class Standard:
 
 STANDARDS = {
     2: Standard(2, ("fmu_core.c", "fmi2_wrapper.c"), ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
-                {"linux64": "linux64", "win64": "win64", "darwin64": "darwin64"}),
+                {"linux64": "linux64", "win64": "win64", "darwin64": "darwin64", "aarch64-linux": "aarch64-linux",
+                 "aarch64-darwin": "aarch64-darwin"}),
     3: Standard(3, ("fmu_core.c", "fmi3_wrapper.c"), ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
-                {"linux64": "x86_64-linux", "win64": "x86_64-windows", "darwin64": "x86_64-darwin"}),
+                {"linux64": "x86_64-linux", "win64": "x86_64-windows", "darwin64": "x86_64-darwin",
+                 "aarch64-linux": "aarch64-linux", "aarch64-darwin": "aarch64-darwin"}),
 }
-ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden")
+# -ffp-contract=off: clang fuses a*b + c into one rounding where the target has FMA (every aarch64), gcc on
+# x86-64 does not; without fusing every platform's binary computes the same doubles as the linux64 one.
+ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden", "-ffp-contract=off")
 
 
 @dataclass(frozen=True)
@@ -259,8 +265,9 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
     rebuild : bool, optional
         Build even when the cache holds a current FMU.
     platforms : tuple of str, optional
-        FMI platform folders to carry binaries for: linux64 (system compiler), win64 and
-        darwin64 (cross-compiled with zig, the `cross` extra). The GUID is the same for all.
+        FMI platform folders to carry binaries for: linux64 (system compiler), win64, darwin64,
+        aarch64-linux and aarch64-darwin (cross-compiled with zig, the `cross` extra). The GUID
+        is the same for all.
     fmi_version : {2, 3}, optional
         FMI 2.0 (default) or FMI 3.0, from the same variable table and generated C.
     """
@@ -268,6 +275,8 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
         raise BuildError(f"FMI version {fmi_version!r} is not supported; allowed: 2, 3")
     key = fmu_key(sanitize, fmi_version)
     extra = "".join(f"-{p}" for p in platforms if p != "linux64") + ("-fmi3" if fmi_version == 3 else "")
+    if any(p != "linux64" for p in platforms):  # cross builds also depend on zig's flags
+        extra += "-" + hashlib.sha256(" ".join(ZIG_FLAGS).encode()).hexdigest()[:8]
     cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}{extra}" / FMU_FILENAME
     import shutil
 

@@ -1,4 +1,5 @@
-"""Binaries for Windows and macOS from one Linux machine, cross-compiled with zig (the `cross` extra).
+"""Binaries for Windows, macOS (x86-64 and Apple Silicon) and ARM Linux from one Linux machine, cross-compiled
+with zig (the `cross` extra); what they compute is checked by running them in tests/test_platforms.py.
 
 The first Windows build on a fresh machine takes about a minute: zig builds its MinGW libc once
 into its cache.
@@ -16,7 +17,8 @@ from fmpy.validation import validate_fmu
 from fmu import build_fmu, compile_with_zig
 from fmu.build import _fmi_header_dir
 
-ALL_PLATFORMS = ("linux64", "win64", "darwin64")
+ALL_PLATFORMS = ("linux64", "win64", "darwin64", "aarch64-linux", "aarch64-darwin")
+SUFFIX = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib", "aarch64-linux": ".so", "aarch64-darwin": ".dylib"}
 
 
 def required_functions() -> list[str]:
@@ -31,14 +33,13 @@ def multi_platform_fmu(fmu_cache):
 
 
 def binary(fmu_path, platform):
-    suffix = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib"}[platform]
-    return zipfile.ZipFile(fmu_path).read(f"binaries/{platform}/SphericalRobot{suffix}")
+    return zipfile.ZipFile(fmu_path).read(f"binaries/{platform}/SphericalRobot{SUFFIX[platform]}")
 
 
-def test_one_fmu_carries_all_three_and_validates(multi_platform_fmu):
+def test_one_fmu_carries_all_five_and_validates(multi_platform_fmu):
     names = zipfile.ZipFile(multi_platform_fmu).namelist()
-    assert {"binaries/linux64/SphericalRobot.so", "binaries/win64/SphericalRobot.dll",
-            "binaries/darwin64/SphericalRobot.dylib"} <= set(names)
+    # beyond x86, FMI 2.0.4 names the folders by FMI 3.0's platform tuples
+    assert {f"binaries/{p}/SphericalRobot{SUFFIX[p]}" for p in ALL_PLATFORMS} <= set(names)
     assert not [n for n in names if n.endswith((".lib", ".pdb"))]
     assert validate_fmu(str(multi_platform_fmu)) == []
 
@@ -58,6 +59,13 @@ def test_binary_formats_and_architectures(multi_platform_fmu):
     assert struct.unpack_from("<I", macho, 0)[0] == 0xFEEDFACF  # MH_MAGIC_64
     assert struct.unpack_from("<I", macho, 4)[0] == 0x01000007  # CPU_TYPE_X86_64
     assert struct.unpack_from("<I", macho, 12)[0] == 6  # MH_DYLIB
+    arm_elf = binary(multi_platform_fmu, "aarch64-linux")
+    assert arm_elf[:4] == b"\x7fELF" and arm_elf[4] == 2 and struct.unpack_from("<H", arm_elf, 16)[0] == 3  # ET_DYN
+    assert struct.unpack_from("<H", arm_elf, 18)[0] == 0xB7  # e_machine AArch64
+    arm_macho = binary(multi_platform_fmu, "aarch64-darwin")
+    assert struct.unpack_from("<I", arm_macho, 0)[0] == 0xFEEDFACF
+    assert struct.unpack_from("<I", arm_macho, 4)[0] == 0x0100000C  # CPU_TYPE_ARM64
+    assert struct.unpack_from("<I", arm_macho, 12)[0] == 6
 
 
 @pytest.mark.parametrize("platform", ALL_PLATFORMS)
@@ -65,7 +73,7 @@ def test_every_required_fmi_function_is_exported(multi_platform_fmu, platform):
     import lief
 
     parsed = lief.parse(list(binary(multi_platform_fmu, platform)))
-    exported = {f.name.lstrip("_") if platform == "darwin64" else f.name for f in parsed.exported_functions}
+    exported = {f.name.lstrip("_") if "darwin" in platform else f.name for f in parsed.exported_functions}
     required = required_functions()
     assert len(required) >= 44
     assert not [name for name in required if name not in exported]

@@ -106,10 +106,11 @@ def test_state_restore_bad_calls_and_token(fmu3):
 
 
 def test_fmi3_cross_platform_folders(fmu_cache):
-    path = build_fmu(fmi_version=3, platforms=("linux64", "win64", "darwin64"))
+    path = build_fmu(fmi_version=3, platforms=("linux64", "win64", "darwin64", "aarch64-linux", "aarch64-darwin"))
     names = zipfile.ZipFile(path).namelist()
     assert {"binaries/x86_64-linux/SphericalRobot.so", "binaries/x86_64-windows/SphericalRobot.dll",
-            "binaries/x86_64-darwin/SphericalRobot.dylib"} <= set(names)
+            "binaries/x86_64-darwin/SphericalRobot.dylib", "binaries/aarch64-linux/SphericalRobot.so",
+            "binaries/aarch64-darwin/SphericalRobot.dylib"} <= set(names)
     assert validate_fmu(str(path)) == []
 
 

@@ -1,0 +1,216 @@
+/* A small FMI 2.0 importer, compiled for each platform the FMU carries a binary for.
+ *
+ * Usage: fmi2_importer LIBRARY GUID
+ *
+ * Loads the FMU's shared library (dlopen / LoadLibrary), runs a fixed Model Exchange
+ * sequence (states -> derivatives and outputs, directional derivatives, FMU state
+ * get/set/serialize/deserialize) and a Co-Simulation run under a fixed torque sequence with
+ * a change of the tunable damping, and prints every number with 17 significant digits, so
+ * that two runs of the same binary or two binaries of the same sources can be compared
+ * line by line. Value references and variable kinds come from the FMU's own generated
+ * sources/model_config.h (the one variable table), so this file names no variable by number.
+ * Exit status: 0 done, 1 a call failed (the line names it), 2 usage.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model_config.h"
+
+#ifdef _WIN32
+#include <windows.h>
+static void *load_library(const char *path) { return (void *)LoadLibraryA(path); }
+static void *symbol(void *library, const char *name) { return (void *)GetProcAddress((HMODULE)library, name); }
+#else
+#include <dlfcn.h>
+static void *load_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *symbol(void *library, const char *name) { return dlsym(library, name); }
+#endif
+
+static void *library;
+
+static void *function(const char *name) {
+    void *f = symbol(library, name);
+    if (!f) {
+        printf("missing export %s\n", name);
+        exit(1);
+    }
+    return f;
+}
+
+#define BIND(name) name##TYPE *name = (name##TYPE *)function(#name)
+#define CHECK(call)                                                            \
+    do {                                                                       \
+        fmi2Status status_ = (call);                                           \
+        if (status_ != fmi2OK) {                                               \
+            printf("call failed: %s -> status %d\n", #call, (int)status_);    \
+            exit(1);                                                           \
+        }                                                                      \
+    } while (0)
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    va_list args;
+    (void)env;
+    va_start(args, message);
+    fprintf(stderr, "[%s %d %s] ", name ? name : "?", (int)status, category ? category : "");
+    vfprintf(stderr, message, args);
+    fputc('\n', stderr);
+    va_end(args);
+}
+
+static int find(const char *name) {
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (strcmp(VAR_NAME[i], name) == 0) return i;
+    printf("no variable %s in model_config.h\n", name);
+    exit(1);
+}
+
+static void print_values(const char *label, const double *values, size_t n) {
+    printf("%s", label);
+    for (size_t i = 0; i < n; i++) printf(" %.17g", values[i]);
+    printf("\n");
+}
+
+/* Value references of one kind, in table order (the table's order is the states' order). */
+static size_t refs_of_kind(int kind, fmi2ValueReference *refs) {
+    size_t n = 0;
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (VAR_KIND[i] == kind) refs[n++] = (fmi2ValueReference)i;
+    return n;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 3) {
+        fprintf(stderr, "usage: %s LIBRARY GUID\n", argv[0]);
+        return 2;
+    }
+    library = load_library(argv[1]);
+    if (!library) {
+        printf("cannot load %s\n", argv[1]);
+        return 1;
+    }
+    const char *guid = argv[2];
+    BIND(fmi2Instantiate);
+    BIND(fmi2FreeInstance);
+    BIND(fmi2SetupExperiment);
+    BIND(fmi2EnterInitializationMode);
+    BIND(fmi2ExitInitializationMode);
+    BIND(fmi2Terminate);
+    BIND(fmi2SetReal);
+    BIND(fmi2GetReal);
+    BIND(fmi2EnterContinuousTimeMode);
+    BIND(fmi2SetTime);
+    BIND(fmi2SetContinuousStates);
+    BIND(fmi2GetContinuousStates);
+    BIND(fmi2GetDerivatives);
+    BIND(fmi2GetDirectionalDerivative);
+    BIND(fmi2GetFMUstate);
+    BIND(fmi2SetFMUstate);
+    BIND(fmi2FreeFMUstate);
+    BIND(fmi2SerializedFMUstateSize);
+    BIND(fmi2SerializeFMUstate);
+    BIND(fmi2DeSerializeFMUstate);
+    BIND(fmi2DoStep);
+    BIND(fmi2GetVersion);
+    BIND(fmi2GetTypesPlatform);
+
+    printf("version %s platform %s\n", fmi2GetVersion(), fmi2GetTypesPlatform());
+    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2ValueReference states[NX], derivatives[NX], outputs[NY], known[NX + NU];
+    refs_of_kind(KIND_STATE, states);
+    refs_of_kind(KIND_DERIVATIVE, derivatives);
+    refs_of_kind(KIND_OUTPUT, outputs);
+    memcpy(known, states, sizeof states);
+    known[NX] = (fmi2ValueReference)find("tau");
+    const fmi2ValueReference tau = known[NX], zeta = (fmi2ValueReference)find("zeta");
+
+    /* Model Exchange: the right-hand side and outputs at fixed states and torques. */
+    fmi2Component me = fmi2Instantiate("me", fmi2ModelExchange, guid, "", &callbacks, fmi2False, fmi2False);
+    if (!me) {
+        printf("call failed: fmi2Instantiate(ModelExchange)\n");
+        return 1;
+    }
+    CHECK(fmi2SetupExperiment(me, fmi2False, 0.0, 0.0, fmi2False, 0.0));
+    CHECK(fmi2EnterInitializationMode(me));
+    CHECK(fmi2ExitInitializationMode(me));
+    CHECK(fmi2EnterContinuousTimeMode(me));
+    for (int k = 0; k < 6; k++) {
+        double x[NX], dx[NX], y[NY], u = 0.7 * sin(1.3 * k) - 0.1 * k;
+        for (int i = 0; i < NX; i++) x[i] = 0.4 * sin(0.9 * k + 1.7 * i) * (i < 2 ? 3.0 : 2.0);
+        CHECK(fmi2SetTime(me, 0.25 * k));
+        CHECK(fmi2SetContinuousStates(me, x, NX));
+        CHECK(fmi2SetReal(me, &tau, 1, &u));
+        CHECK(fmi2GetDerivatives(me, dx, NX));
+        CHECK(fmi2GetReal(me, outputs, NY, y));
+        printf("me point %d", k);
+        print_values(" derivatives", dx, NX);
+        print_values("me outputs", y, NY);
+        for (int j = 0; j < NX + NU; j++) { /* the Jacobian column by column */
+            double seed[NX + NU] = {0}, column[NX];
+            seed[j] = 1.0;
+            CHECK(fmi2GetDirectionalDerivative(me, derivatives, NX, known, NX + NU, seed, column));
+            printf("me jacobian column %d", j);
+            print_values("", column, NX);
+        }
+    }
+    /* FMU state: save, disturb, restore; serialize, deserialize into a new state, restore. */
+    fmi2FMUstate saved = NULL, restored = NULL;
+    double x0[NX], disturbed[NX] = {9.0, -9.0, 9.0, -9.0}, back[NX];
+    CHECK(fmi2GetContinuousStates(me, x0, NX));
+    CHECK(fmi2GetFMUstate(me, &saved));
+    size_t size = 0;
+    CHECK(fmi2SerializedFMUstateSize(me, saved, &size));
+    char *bytes = (char *)malloc(size);
+    CHECK(fmi2SerializeFMUstate(me, saved, bytes, size));
+    CHECK(fmi2SetContinuousStates(me, disturbed, NX));
+    CHECK(fmi2SetFMUstate(me, saved));
+    CHECK(fmi2GetContinuousStates(me, back, NX));
+    print_values("state restored", back, NX);
+    CHECK(fmi2SetContinuousStates(me, disturbed, NX));
+    CHECK(fmi2DeSerializeFMUstate(me, bytes, size, &restored));
+    CHECK(fmi2SetFMUstate(me, restored));
+    CHECK(fmi2GetContinuousStates(me, back, NX));
+    print_values("state deserialized", back, NX);
+    printf("state serialized size %lu identical %d\n", (unsigned long)size, memcmp(back, x0, sizeof x0) == 0);
+    free(bytes);
+    CHECK(fmi2FreeFMUstate(me, &saved));
+    CHECK(fmi2FreeFMUstate(me, &restored));
+    CHECK(fmi2Terminate(me));
+    fmi2FreeInstance(me);
+
+    /* Co-Simulation: 3 s at 1 ms under a fixed torque sequence; zeta 0.2 -> 0.8 at 1.5 s. */
+    fmi2Component cs = fmi2Instantiate("cs", fmi2CoSimulation, guid, "", &callbacks, fmi2False, fmi2False);
+    if (!cs) {
+        printf("call failed: fmi2Instantiate(CoSimulation)\n");
+        return 1;
+    }
+    CHECK(fmi2SetupExperiment(cs, fmi2False, 0.0, 0.0, fmi2True, 3.0));
+    CHECK(fmi2EnterInitializationMode(cs));
+    CHECK(fmi2ExitInitializationMode(cs));
+    const double h = 1e-3;
+    for (int k = 0; k < 3000; k++) {
+        double u = 0.5 * sin(0.01 * k) + (k >= 500 ? 0.2 : 0.0) - (k >= 2200 ? 0.6 : 0.0);
+        if (k == 1500) {
+            double z = 0.8;
+            CHECK(fmi2SetReal(cs, &zeta, 1, &z));
+        }
+        CHECK(fmi2SetReal(cs, &tau, 1, &u));
+        CHECK(fmi2DoStep(cs, k * h, h, fmi2True));
+        if (k % 100 == 99) {
+            double y[NY], x[NX];
+            CHECK(fmi2GetReal(cs, outputs, NY, y));
+            CHECK(fmi2GetReal(cs, states, NX, x));
+            printf("cs step %d", k + 1);
+            print_values(" outputs", y, NY);
+            print_values("cs states", x, NX);
+        }
+    }
+    CHECK(fmi2Terminate(cs));
+    fmi2FreeInstance(cs);
+    printf("done\n");
+    return 0;
+}

@@ -1,0 +1,199 @@
+"""Every shipped binary is executed where it can be: the importer in tests/importer, built by zig for each
+target, runs the linux64 library natively, the win64 DLL under Wine and the aarch64-linux library under QEMU
+user-mode emulation, and every printed number is compared with the native gcc-built binary's.
+
+Tolerances, and why: the aarch64-linux binary and the native one both use glibc's libm and are built
+without fused multiply-adds (-ffp-contract=off), so their output is identical to the last digit. The
+Windows DLL calls the Windows C runtime's sin and cos (mingw-w64's, which zig links), which round a few
+arguments differently from glibc's in the last bit; over 3,000 RK4 steps that stays below 1e-13 relative
+(measured: 2.9e-14), so Windows is compared at 1e-12 relative (1e-14 absolute near zero).
+The darwin binaries have no runner here (no macOS, no Darwin user-mode emulator): they are inspected only
+(tests/test_cross.py).
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from fmu import build_fmu
+from fmu.build import zig_command
+
+IMPORTER = Path(__file__).parent / "importer" / "fmi2_importer.c"
+ARM_SYSROOT = Path("/usr/aarch64-linux-gnu")  # Debian's libc6-arm64-cross: the loader and libc QEMU needs
+IMPORTER_FLAGS = ("-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
+RUNS = {  # platform -> (zig target, executable suffix, library suffix)
+    "linux64": ("x86_64-linux-gnu", "", ".so"),
+    "win64": ("x86_64-windows-gnu", ".exe", ".dll"),
+    "aarch64-linux": ("aarch64-linux-gnu", "", ".so"),
+}
+
+
+def wine() -> str | None:
+    return shutil.which("wine") or shutil.which("wine64")
+
+
+def qemu() -> str | None:
+    return shutil.which("qemu-aarch64-static") or shutil.which("qemu-aarch64")
+
+
+def runner_or_skip(platform):
+    if platform == "win64" and not wine():
+        pytest.skip("no Wine here to run the win64 DLL: apt-get install wine64 wine")
+    if platform == "aarch64-linux" and not (qemu() and (ARM_SYSROOT / "lib" / "ld-linux-aarch64.so.1").exists()):
+        pytest.skip("no QEMU user-mode emulation with an arm64 libc here: apt-get install qemu-user-static "
+                    "libc6-arm64-cross")
+
+
+@pytest.fixture(scope="module")
+def unpacked(fmu_cache, tmp_path_factory):
+    fmu = build_fmu(platforms=("linux64", "win64", "aarch64-linux"))
+    root = tmp_path_factory.mktemp("platforms")
+    with zipfile.ZipFile(fmu) as archive:
+        archive.extractall(root)
+    return root, read_model_description(str(fmu)).guid
+
+
+@pytest.fixture(scope="module")
+def wine_prefix(tmp_path_factory):
+    return tmp_path_factory.mktemp("wine-prefix")
+
+
+def build_importer(root: Path, platform: str, out_dir: Path) -> Path:
+    zig_target, exe_suffix, _ = RUNS[platform]
+    exe = out_dir / f"fmi2_importer-{platform}{exe_suffix}"
+    cmd = [*zig_command(), "-target", zig_target, *IMPORTER_FLAGS, "-I", str(root / "sources"), "-o", str(exe),
+           str(IMPORTER)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return exe
+
+
+def run_importer(platform: str, exe: Path, library: Path, guid: str, wine_prefix=None) -> subprocess.CompletedProcess:
+    """The importer on its platform: natively, under Wine, or under QEMU."""
+    env = dict(os.environ)
+    if platform == "win64":
+        # LoadLibrary looks beside the executable first: copy both into one folder, pass the DLL's bare name.
+        folder = exe.parent / f"win64-{library.stem}-{library.parent.name}"
+        folder.mkdir(exist_ok=True)
+        shutil.copyfile(exe, folder / exe.name)
+        shutil.copyfile(library, folder / library.name)
+        env.update(WINEPREFIX=str(wine_prefix), WINEDEBUG="-all")
+        cmd, cwd = [wine(), exe.name, library.name, guid], folder
+    elif platform == "aarch64-linux":
+        cmd, cwd = [qemu(), "-L", str(ARM_SYSROOT), str(exe), str(library), guid], None
+    else:
+        cmd, cwd = [str(exe), str(library), guid], None
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
+
+
+def differences(reference: str, other: str, rtol: float, atol: float) -> list[str]:
+    """Lines whose words differ: labels exactly, numbers beyond rtol * |x| + atol."""
+    ref_lines, lines = reference.replace("\r", "").splitlines(), other.replace("\r", "").splitlines()
+    found = [] if len(ref_lines) == len(lines) else [f"{len(lines)} lines, native {len(ref_lines)}"]
+    for a, b in zip(ref_lines, lines):
+        wa, wb = a.split(), b.split()
+        same = len(wa) == len(wb)
+        for x, y in zip(wa, wb):
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                same = same and x == y
+                continue
+            same = same and abs(fx - fy) <= rtol * abs(fx) + atol
+        if not same:
+            found.append(f"native: {a}\n  other: {b}")
+    return found
+
+
+TOLERANCE = {"linux64": (0.0, 0.0), "aarch64-linux": (0.0, 0.0), "win64": (1e-12, 1e-14)}
+
+
+@pytest.fixture(scope="module")
+def native_output(unpacked, tmp_path_factory):
+    root, guid = unpacked
+    exe = build_importer(root, "linux64", tmp_path_factory.mktemp("importer"))
+    done = run_importer("linux64", exe, root / "binaries" / "linux64" / "SphericalRobot.so", guid)
+    assert done.returncode == 0 and done.stdout.endswith("done\n"), done.stdout + done.stderr
+    return done.stdout
+
+
+def test_native_output_is_the_fmpy_result(unpacked, native_output):
+    """The reference itself is right: its Co-Simulation omega equals what FMPy computes with the same library."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    root, _ = unpacked
+    assert len(native_output.splitlines()) == 107
+    # before the damping change at 1.5 s, a plain FMPy run with the same torques gives the same omega
+    line = [line for line in native_output.splitlines() if line.startswith("cs step 1500 outputs")][0]
+    omega = float(line.split()[4])
+    k = np.arange(1501)
+    tau = 0.5 * np.sin(0.01 * k) + np.where(k >= 500, 0.2, 0.0) - np.where(k >= 2200, 0.6, 0.0)
+    signal = np.array(list(zip(k * 1e-3, tau)), dtype=[("time", float), ("tau", float)])
+    result = simulate_fmu(str(root), fmi_type="CoSimulation", stop_time=1.5, step_size=1e-3, output_interval=1e-3,
+                          input=signal, output=["omega"])
+    assert omega == pytest.approx(float(result["omega"][-1]), rel=1e-9)
+
+
+@pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
+def test_binary_on_its_platform_prints_the_native_numbers(unpacked, native_output, wine_prefix, tmp_path, platform):
+    runner_or_skip(platform)
+    root, guid = unpacked
+    exe = build_importer(root, platform, tmp_path)
+    library = root / "binaries" / platform / f"SphericalRobot{RUNS[platform][2]}"
+    done = run_importer(platform, exe, library, guid, wine_prefix)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    rtol, atol = TOLERANCE[platform]
+    assert differences(native_output, done.stdout, rtol, atol) == []
+
+
+def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: str | None = None) -> Path:
+    """The FMU's own sources, built for `platform` as the FMU's binary is, with a defect put in: -D defines, or
+    the FMI function `rename` defined under another name (so the library lacks that export)."""
+    from fmu.build import PLATFORMS, ZIG_FLAGS
+
+    sources = out / "sources"
+    shutil.copytree(root / "sources", sources)
+    if rename:
+        wrapper = sources / "fmi2_wrapper.c"
+        text = wrapper.read_text()
+        assert f"{rename}(" in text
+        wrapper.write_text(text.replace(f"{rename}(", f"renamed_{rename}("))
+    library = out / f"SphericalRobot{RUNS[platform][2]}"
+    cmd = [*zig_command(), "-target", PLATFORMS[platform][0], *ZIG_FLAGS, *defines, "-I", str(sources),
+           "-o", str(library), str(sources / "all.c")]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return library
+
+
+@pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
+def test_a_broken_binary_is_caught(unpacked, native_output, wine_prefix, tmp_path, platform):
+    """Not vacuous: a binary with the wrong export list fails the run; one that computes wrongly fails the compare."""
+    runner_or_skip(platform)
+    root, guid = unpacked
+    exe = build_importer(root, platform, tmp_path)
+    wrong_exports = broken_library(root, platform, tmp_path / "exports", rename="fmi2DoStep")
+    done = run_importer(platform, exe, wrong_exports, guid, wine_prefix)
+    assert done.returncode == 1 and "missing export fmi2DoStep" in done.stdout
+    # A model that mixes up sin and cos loads and runs, and gives other numbers.
+    wrong_model = broken_library(root, platform, tmp_path / "model", "-Dsin=cos")
+    done = run_importer(platform, exe, wrong_model, guid, wine_prefix)
+    assert done.returncode == 0
+    assert differences(native_output, done.stdout, *TOLERANCE[platform])
+
+
+def test_differences_reads_labels_and_numbers():
+    assert differences("a 1.0 2.0\n", "a 1.0 2.0\r\n", 0, 0) == []
+    assert differences("a 1.0\n", "b 1.0\n", 0, 0) and differences("a 1.0\n", "a 1.0000001\n", 1e-9, 0)
+    assert differences("a 1.0\n", "a 1.0000001\n", 1e-6, 0) == [] and differences("a\nb\n", "a\n", 0, 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(pytest.main([__file__, "-v"]))
