@@ -31,7 +31,7 @@ import numpy as np
 from controller.batch import BatchController
 
 from .errors import ConfigurationError, FMIStatusError
-from .master import COLUMNS, OMEGA_BOUND, RunResult, result_columns, signal_power
+from .master import COLUMNS, OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, result_columns, signal_power
 from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_fmu
 from .scenario import Scenario
@@ -68,8 +68,8 @@ def _helper():
     f = lib.batch_exchange
     f.restype = ctypes.c_int
     pointers = ctypes.POINTER(ctypes.c_void_p)
-    f.argtypes = [ctypes.c_int, pointers, pointers, pointers, pointers,
-                  ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double,
+    f.argtypes = [ctypes.c_int, pointers, pointers, pointers, pointers, ctypes.c_uint, ctypes.POINTER(ctypes.c_uint),
+                  ctypes.c_size_t, ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double,
                   ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_uint8), ctypes.POINTER(ctypes.c_int),
                   ctypes.POINTER(ctypes.c_int)]
     return f
@@ -150,11 +150,14 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
         components = (ctypes.c_void_p * n)(*[p.fmu.component for p in plants])
         pointers = [(ctypes.c_void_p * n)(*[ctypes.cast(getattr(p.fmu.dll, name), ctypes.c_void_p).value
                                             for p in plants]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
-        vr_tau, vr_omega = fmu0.vr["tau"], fmu0.vr["omega"]
+        vr_tau = fmu0.vr["tau"]
+        vr_states = (ctypes.c_uint * len(STATE_COLUMNS))(*[fmu0.vr[name] for name in STATE_COLUMNS])
         tau_in = np.zeros(n)
-        omega = np.array([p.omega() for p in plants])
+        states = np.array([p.states() for p in plants])  # (n, 4), updated in place by the helper
+        omega = states[:, OMEGA_STATE]  # a view: theta_dot is the output omega
         status, stage = ctypes.c_int(), ctypes.c_int()
         columns = {name: np.empty((n_steps + 1, n)) for name in COLUMNS[1:] + ("tau_applied",)}
+        state_log = np.empty((n_steps + 1, n, len(STATE_COLUMNS)))
         columns["reference"] = reference
         c_omega, c_measured, c_error, c_tau, c_tau_c, c_tau_n, c_zeta = (
             columns[name] for name in ("omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta"))
@@ -164,7 +167,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
         report_every = max(1, min(n_steps // 100, 100))
         double_p = ctypes.POINTER(ctypes.c_double)
         # The arrays below are updated in place, so their C pointers are made once, not per step.
-        tau_in_p, omega_p = tau_in.ctypes.data_as(double_p), omega.ctypes.data_as(double_p)
+        tau_in_p, states_p = tau_in.ctypes.data_as(double_p), states.ctypes.data_as(double_p)
         active_p = active.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8))
         status_p, stage_p = ctypes.byref(status), ctypes.byref(stage)
         all_alive = True
@@ -180,6 +183,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             if any_torque_noise:  # what the plant gets over the step
                 tau = tau + torque_noise[k]
             columns["tau_applied"][k] = tau
+            state_log[k] = states
             # |omega| <= bound is False for NaN too; one reduction each in the common case that all is well
             if not (all_alive and (np.abs(omega) <= OMEGA_BOUND).all() and np.isfinite(tau).all()):
                 bad = alive & ~(np.isfinite(omega) & (np.abs(omega) <= OMEGA_BOUND) & np.isfinite(tau))
@@ -194,8 +198,8 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
                 tau_in[:] = tau
             else:
                 tau_in[:] = np.where(alive, tau, 0.0)
-            failed = exchange(n, components, pointers[0], pointers[1], pointers[2], vr_tau, vr_omega,
-                              tau_in_p, t, times[k + 1] - t, omega_p, active_p, status_p, stage_p)
+            failed = exchange(n, components, pointers[0], pointers[1], pointers[2], vr_tau, vr_states,
+                              len(STATE_COLUMNS), tau_in_p, t, times[k + 1] - t, states_p, active_p, status_p, stage_p)
             if failed:
                 raise FMIStatusError(f"{_STAGES[stage.value]} (batch run {failed - 1})", status.value, t)
             if progress is not None and k % report_every == 0:
@@ -207,6 +211,8 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             p.close()
         shutil.rmtree(unpacked[1], ignore_errors=True)
     wall = _time.perf_counter() - started
+    for j, name in enumerate(STATE_COLUMNS):
+        columns[name] = state_log[:, :, j]
     results = []
     held = controller.theorem1_condition_held
     for i, s in enumerate(scenarios):

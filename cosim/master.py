@@ -14,15 +14,18 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from controller import make_controller
+from fmu.variables import STATES
 
 from .errors import FMIStatusError, SimulationDiverged
 from .noise import noise_samples, noise_std, signal_column
 from .plant_fmu import PlantFMU
 from .scenario import Scenario
 
-__all__ = ["COLUMNS", "OMEGA_BOUND", "RunResult", "noise_std", "result_columns", "run", "schedule_value"]
+__all__ = ["COLUMNS", "STATE_COLUMNS", "OMEGA_BOUND", "RunResult", "noise_std", "result_columns", "run", "schedule_value"]
 
 COLUMNS = ("time", "reference", "omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta")
+STATE_COLUMNS = tuple(v.name for v in STATES)  # theta, alpha, theta_dot, alpha_dot at t [rad, rad, rad/s, rad/s]
+OMEGA_STATE = STATE_COLUMNS.index("theta_dot")  # the output omega is this state
 TORQUE_NOISE_COLUMNS = ("tau_applied",)  # with torque noise: tau + the noise, what the plant got [N.m]
 OMEGA_BOUND = 1e3  # rad/s: far beyond any physical rolling rate of this robot; past it the run has diverged
 _EVENT_TOLERANCE = 1e-12  # s
@@ -80,9 +83,10 @@ def schedule_value(schedule, t: float, default: float) -> float:
 
 
 def result_columns(scenario: Scenario) -> tuple[str, ...]:
-    """The leading columns of a run of this scenario (the FNN's parameters may follow)."""
+    """The columns of a run of this scenario: COLUMNS, the states, the applied torque where torque noise is on
+    (the FNN's parameters may follow)."""
     torque_noise = scenario.snr_db is not None and scenario.noise_where == "torque"
-    return COLUMNS + (TORQUE_NOISE_COLUMNS if torque_noise else ())
+    return COLUMNS + STATE_COLUMNS + (TORQUE_NOISE_COLUMNS if torque_noise else ())
 
 
 def signal_power(result: RunResult) -> float:
@@ -145,7 +149,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     samples = noise_samples(scenario, result.noise_std).tolist() if result.noise_std else None
     noise = samples if scenario.noise_where == "measurement" else None
     torque_noise = samples if scenario.noise_where == "torque" else None
-    torque_noise_column = len(leading) > len(COLUMNS)
+    torque_noise_column = len(leading) > len(COLUMNS) + len(STATE_COLUMNS)
     rows = result.rows
     report_every = max(1, min(n_steps // 100, 100))  # progress and interrupts: every <= 100 steps
 
@@ -161,7 +165,8 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
         plant.initialize(start_values)
         exchange = plant.exchange
         next_event = damping[0][0] if damping else math.inf
-        omega = plant.omega()
+        x = plant.states()
+        omega = x[OMEGA_STATE]
         try:
             for k in range(n_steps + 1):
                 t = k * h
@@ -173,7 +178,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
                 measured = omega + noise[k] if noise else omega
                 omega_d = reference_at[k]
                 tau, tau_c, tau_n, error, _ = step_controller(omega_d, measured, h)
-                row = (t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta)
+                row = (t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta) + x
                 if torque_noise_column:
                     tau = tau + torque_noise[k] if torque_noise else tau  # what the plant gets over the step
                     row += (tau,)
@@ -207,9 +212,10 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
                         plant.set_tunable("zeta", zeta)
                     next_event = damping[0][0] if damping else math.inf
                     plant.advance(t_next - t_now)
-                    omega = plant.omega()
+                    x = plant.states()
                 else:
-                    omega = exchange(tau, t_next - t)  # not h: the step that lands on the grid exactly
+                    x = exchange(tau, t_next - t)  # not h: the step that lands on the grid exactly
+                omega = x[OMEGA_STATE]
                 plant.time = t_next  # no drift: the grid is k h exactly
             result.complete = not result.interrupted
         except SimulationDiverged as exc:

@@ -195,6 +195,8 @@ class PlantFMU:
         self._do_step = self._f.get("fmi2DoStep")
         self._vr_tau = (ctypes.c_uint * 1)(self.vr["tau"])
         self._vr_omega = (ctypes.c_uint * 1)(self.vr["omega"])
+        self._vr_states = (ctypes.c_uint * len(STATES))(*[self.vr[v.name] for v in STATES])
+        self._states = (ctypes.c_double * len(STATES))()
         self._one = (ctypes.c_double * 1)()
         self._x = (ctypes.c_double * len(STATES))()
         self._k = [(ctypes.c_double * len(STATES))() for _ in range(4)]
@@ -261,6 +263,11 @@ class PlantFMU:
         self._check("fmi2GetReal", self._f["fmi2GetReal"](self._c, self._vr_omega, 1, self._one))
         return self._one[0]
 
+    def states(self) -> tuple[float, ...]:
+        """(theta, alpha, theta_dot, alpha_dot) now [rad, rad, rad/s, rad/s]; theta_dot is the output omega."""
+        self._check("fmi2GetReal", self._get_real(self._c, self._vr_states, len(STATES), self._states))
+        return tuple(self._states)
+
     def set_tau(self, tau: float) -> None:
         self._one[0] = tau
         self._check("fmi2SetReal", self._f["fmi2SetReal"](self._c, self._vr_tau, 1, self._one))
@@ -275,12 +282,15 @@ class PlantFMU:
         else:
             self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[name]], [value])
 
-    def exchange(self, tau: float, h: float) -> float:
-        """Set tau, advance by h with it held, and return omega there: the master's hot path."""
+    def exchange(self, tau: float, h: float) -> tuple[float, ...]:
+        """Set tau, advance by h with it held, and return the states there (`states`): the master's hot path.
+
+        One fmi2GetReal reads all four states, so logging them costs no extra call.
+        """
         if self.mode != "cs" or self._cvode is not None:
             self.set_tau(tau)
             self.advance(h)
-            return self.omega()
+            return self.states()
         c, one = self._c, self._one
         one[0] = tau
         status = self._set_real(c, self._vr_tau, 1, one)
@@ -290,10 +300,11 @@ class PlantFMU:
         if status:
             raise FMIStatusError("fmi2DoStep", status, self.time)
         self.time += h
-        status = self._get_real(c, self._vr_omega, 1, one)
+        x = self._states
+        status = self._get_real(c, self._vr_states, 4, x)
         if status:
             raise FMIStatusError("fmi2GetReal", status, self.time)
-        return one[0]
+        return tuple(x)
 
     def advance(self, h: float) -> None:
         """Advance from self.time to self.time + h with the input held."""

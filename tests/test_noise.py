@@ -122,7 +122,7 @@ def test_sidecar_records_the_reading(fmu_path, tmp_path):
     noise = json.loads((tmp_path / "r.json").read_text())["noise"]
     assert noise == {"snr_db": 20.0, "seed": 7, "where": "torque", "snr_of": "signal", "hold_s": 0.01,
                      "std": result.noise_std, "signal_power": result.noise_signal_power}
-    assert (tmp_path / "r.csv").read_text().splitlines()[0].endswith(",zeta,tau_applied")
+    assert (tmp_path / "r.csv").read_text().splitlines()[0].endswith(",zeta,theta,alpha,theta_dot,alpha_dot,tau_applied")
 
 
 def test_moving_average_and_noise_measures_by_hand():

@@ -115,7 +115,7 @@ def test_the_actuator_noise_profile_reproduces_all_claims(fmu_path, tmp_path):
     noisy = pd.read_csv(tmp_path / "noisy_pid-fnn.csv")
     assert (noisy["omega_measured"] == noisy["omega"]).all() and "tau_applied" in noisy.columns
     nominal_default = pd.read_csv(tmp_path / "nominal_pid-fnn.csv")  # the profile leaves noise-free runs alone
-    assert len(nominal_default.columns) == 9
+    assert "tau_applied" not in nominal_default.columns
 
 
 def test_report_states_each_verdict(reproduced):
