@@ -271,6 +271,27 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from cosim.apps.animate import animate, terminal_progress
+    from cosim.results import check_output_path
+
+    out = check_output_path(args.out)
+    done = animate(args.run, out, fps=args.fps, speed=args.speed, start=args.start, stop=args.stop,
+                   progress=terminal_progress())
+    print(f"{done['path']}: {done['frames']} frames, {done['size'][0]} x {done['size'][1]} px")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from cosim.apps.plot import parse_panels, write_plot
+    from cosim.results import check_output_path
+
+    panels = parse_panels(args.what)
+    out = check_output_path(args.out)
+    print(write_plot(args.runs, out, panels))
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from cosim.apps.bench import run_benchmark
 
@@ -407,6 +428,23 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--save-runs", action="store_true", help="also write every run's CSV into DIR/runs")
     sweep.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     sweep.set_defaults(handler=_cmd_sweep)
+
+    anim = sub.add_parser("animate", help="a side view of the robot rolling, from a run's CSV (GIF or MP4)")
+    anim.add_argument("run", metavar="RUN.csv", help="a run written by 'spherebot simulate' (its sidecar beside it)")
+    anim.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4", help="the animation to write")
+    anim.add_argument("--fps", type=float, default=25.0, metavar="N", help="frames per second (default 25)")
+    anim.add_argument("--speed", type=float, default=1.0, metavar="X",
+                      help="simulated seconds per second of animation (default 1: real time)")
+    anim.add_argument("--from", dest="start", type=float, metavar="T", help="start time [s] (default: the run's)")
+    anim.add_argument("--to", dest="stop", type=float, metavar="T", help="end time [s] (default: the run's)")
+    anim.set_defaults(handler=_cmd_animate)
+
+    plot = sub.add_parser("plot", help="overlay runs: response, error, torques, FNN parameters")
+    plot.add_argument("runs", nargs="+", metavar="RUN.csv", help="runs written by 'spherebot simulate'")
+    plot.add_argument("--out", required=True, metavar="FILE.png|.svg|.pdf", help="the figure to write")
+    plot.add_argument("--what", default="response,error,torque", metavar="P,Q",
+                      help="panels: response, error, torque, fnn (default response,error,torque)")
+    plot.set_defaults(handler=_cmd_plot)
 
     bench = sub.add_parser("bench", help="measure where a paper run's time goes (table with ratios)")
     bench.add_argument("--repeats", type=int, default=3, metavar="N", help="best of N for each row (default 3)")
