@@ -28,8 +28,10 @@ def test_all_outputs_are_written(reproduced):
         assert (reproduced / f"{scenario}_{kind}.csv").is_file()
         assert (reproduced / f"{scenario}_{kind}.json").is_file()
     assert len(pd.read_csv(reproduced / "metrics.csv")) == 3 * len(PAPER_RUNS)
-    for figure in ("nominal_pd_response.png", "nominal_pid_zoom.png", "noisy_pid_zoom.png",
-                   "damping-steps_pid_zoom.png", "damping-steps_control.png"):
+    from cosim.apps.paper_figures import PAPER_FIGURES
+
+    figures = [f"{stem}.png" for _, stem, *_ in PAPER_FIGURES] + ["nominal_pd_response.png", "noisy_pid_response.png"]
+    for figure in figures:
         assert (reproduced / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = (reproduced / "report.md").read_text()
     assert "| claim | measured | reproduced |" in report and "claims reproduced" in report
@@ -116,6 +118,19 @@ def test_the_actuator_noise_profile_reproduces_all_claims(fmu_path, tmp_path):
     assert (noisy["omega_measured"] == noisy["omega"]).all() and "tau_applied" in noisy.columns
     nominal_default = pd.read_csv(tmp_path / "nominal_pid-fnn.csv")  # the profile leaves noise-free runs alone
     assert "tau_applied" not in nominal_default.columns
+
+
+def test_report_lists_the_paper_figures_in_order(reproduced):
+    report = (reproduced / "report.md").read_text()
+    numbers = [int(line.split()[1].rstrip("*")) for line in report.splitlines() if line.startswith("**Fig. ")]
+    assert numbers == list(range(5, 14))
+    assert report.index("![Fig. 5](fig05_velocity_pd.png)") < report.index("![Fig. 13](fig13_control_damping.png)")
+
+
+def test_paper_figure_axes_follow_the_paper():
+    from cosim.apps import paper_figures
+
+    assert paper_figures.ZOOM_WINDOWS == ((0.0, 3.0), (5.0, 8.0), (10.0, 13.0))  # the paper's Fig. 8 windows
 
 
 def test_report_states_each_verdict(reproduced):

@@ -15,6 +15,7 @@ from ..metrics import (METRIC_NAMES, MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, 
                        takeover_ratios)
 from ..results import atomic_write, csv_bytes, write_run
 from ..scenario import load_scenario
+from .paper_figures import draw_our_figures, draw_paper_figures
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
@@ -115,69 +116,6 @@ def evaluate_claims(metrics: dict, takeover: dict, zeta_nominal: float, k_p: flo
     return claims
 
 
-def _figures(out: Path, results: dict) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    written = []
-
-    def save(fig, name):
-        path = out / name
-        fig.tight_layout()
-        fig.savefig(path.with_suffix(".png.partial"), format="png", dpi=110)
-        Path(path.with_suffix(".png.partial")).replace(path)
-        plt.close(fig)
-        written.append(name)
-
-    pairs = {"nominal_pd": (("nominal", "pd"), ("nominal", "pd-fnn")),
-             "nominal_pid": (("nominal", "pid"), ("nominal", "pid-fnn")),
-             "noisy_pid": (("noisy", "pid"), ("noisy", "pid-fnn")),
-             "damping-steps_pid": (("damping-steps", "pid"), ("damping-steps", "pid-fnn"))}
-    for name, (a, b) in pairs.items():
-        ra, rb = results[a], results[b]
-        t = ra.array("time")
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-        axes[0].plot(t, ra.array("reference"), "k--", lw=1, label="reference")
-        axes[0].plot(t, ra.array("omega"), label=a[1].upper())
-        axes[0].plot(t, rb.array("omega"), label=b[1].upper().replace("-FNN", " + FNN"))
-        axes[0].set_ylabel("omega [rad/s]")
-        axes[0].legend()
-        axes[1].plot(t, ra.array("reference") - ra.array("omega"), label=a[1].upper())
-        axes[1].plot(t, rb.array("reference") - rb.array("omega"), label=b[1].upper().replace("-FNN", " + FNN"))
-        axes[1].set_ylabel("error [rad/s]")
-        axes[1].set_xlabel("time [s]")
-        axes[1].legend()
-        fig.suptitle(f"{a[0]}: velocity response and error (true omega)")
-        save(fig, f"{name}_response.png")
-        if name != "nominal_pd":
-            fig, axes = plt.subplots(1, 3, figsize=(12, 3.5))
-            for ax, (t0, t1) in zip(axes, ((0, 3), (5, 8), (10, 13))):
-                window = (t >= t0) & (t <= t1)
-                ax.plot(t[window], ra.array("reference")[window], "k--", lw=1)
-                ax.plot(t[window], ra.array("omega")[window], label=a[1].upper())
-                ax.plot(t[window], rb.array("omega")[window], label=b[1].upper().replace("-FNN", " + FNN"))
-                ax.set_title(f"{t0}-{t1} s")
-                ax.set_xlabel("time [s]")
-            axes[0].set_ylabel("omega [rad/s]")
-            axes[0].legend()
-            save(fig, f"{name}_zoom.png")
-    rp, rf = results[("damping-steps", "pid")], results[("damping-steps", "pid-fnn")]
-    t = rp.array("time")
-    fig, ax = plt.subplots(figsize=(8, 3.8))
-    ax.plot(t, rp.array("tau_c"), label="tau_c, PID alone")
-    ax.plot(t, rf.array("tau_c"), label="tau_c, PID in PID + FNN")
-    ax.plot(t, -rf.array("tau_n"), label="-tau_n, FNN")
-    ax.set_ylim(-1, 3)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("torque [N.m]")
-    ax.legend()
-    ax.set_title("damping-steps: control signals (clipped to [-1, 3] N.m)")
-    save(fig, "damping-steps_control.png")
-    return written
-
-
 def _profiled(scenario, profile: str):
     import dataclasses
 
@@ -210,8 +148,8 @@ def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS)
             "reading": PROFILES[profile][1].split(":")[0] if profile == "paper" else f"profile {profile}"}
 
 
-def _runs(out, fmu_path, mode, profile, noise_seeds, progress, pending, stream):
-    """The eight runs (CSV + sidecar each), metrics.csv, and the seed batches' outcome."""
+def _runs(out, fmu_path, mode, profile, progress):
+    """The eight runs (CSV + sidecar each) and metrics.csv."""
     results, metrics, takeover = {}, {}, {}
     for scenario_name, kind in PAPER_RUNS:
         progress.start(f"{scenario_name} {kind}")
@@ -230,9 +168,7 @@ def _runs(out, fmu_path, mode, profile, noise_seeds, progress, pending, stream):
             for (s, k), ms in metrics.items() for i, m in enumerate(ms)]
     atomic_write(out / "metrics.csv", csv_bytes(columns, [tuple(map(str, r[:3])) + r[3:] for r in rows])
                  .replace(b"'", b""))
-    print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream, flush=True)
-    noise = pending.result() if pending is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
-    return noise, results, metrics, takeover
+    return results, metrics, takeover
 
 
 def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: str = "paper",
@@ -249,21 +185,27 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         raise ConfigurationError(f"{out}: exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     progress = _Progress(len(PAPER_RUNS), stream)
-    pool = pending = None
-    if (os.cpu_count() or 1) >= 2:  # the seed batches on another core while this one runs the eight runs
+    pool = seeds = ours = None
+    if (os.cpu_count() or 1) >= 2:  # the seed batches, then our figures, on another core while this one works
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
-        pending = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
+        pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
+        seeds = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
     try:
-        noise, results, metrics, takeover = _runs(out, fmu_path, mode, profile, noise_seeds, progress, pending, stream)
+        results, metrics, takeover = _runs(out, fmu_path, mode, profile, progress)
+        if pool is not None:
+            ours = pool.submit(draw_our_figures, out, results)
+        print("figures: the paper's Figs. 5-13 and ours", file=stream, flush=True)
+        paper_figures = draw_paper_figures(out, results, metrics)
+        figures = ours.result() if ours is not None else draw_our_figures(out, results)
+        print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream, flush=True)
+        noise = seeds.result() if seeds is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
     atomic_write(out / "noisy_seeds_metrics.csv", csv_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
                                                             noise["rows"]).replace(b"'", b""))
-    figures = _figures(out, results)
     nominal = load_scenario("nominal")
     k_p = nominal.controller_config("pd").k_p
     claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p, noise)
@@ -274,7 +216,7 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
                                 progress=lambda m: print(f"noise study: {m}", file=stream, flush=True), workers=workers)
         study_section = write_noise_study(study, out)["section"]
-    atomic_write(out / "report.md", _report(claims, metrics, figures, results, mode, profile, noise,
+    atomic_write(out / "report.md", _report(claims, metrics, paper_figures, figures, results, mode, profile, noise,
                                             study_section).encode())
     return {"claims": claims, "metrics": metrics, "results": results, "noise": noise}
 
@@ -308,7 +250,7 @@ def _noise_note(results) -> str:
             + "; ".join(parts) + ".")
 
 
-def _report(claims, metrics, figures, results, mode, profile, noise, study_section) -> str:
+def _report(claims, metrics, paper_figures, figures, results, mode, profile, noise, study_section) -> str:
     any_result = next(iter(results.values()))
     settings = {k: any_result.controller_settings[k] for k in ("k_p", "k_d", "pi_proportional", "pi_integral",
                                                                "learning_rate", "delta", "derivative_time_constant")}
@@ -347,5 +289,12 @@ def _report(claims, metrics, figures, results, mode, profile, noise, study_secti
         for i, m in enumerate(ms):
             lines.append(f"| {s} | {k} | {i + 1} | {m['steady_state_error']:.5f} | {_fmt(m['rise_time'])} | "
                          f"{m['overshoot']:.1f} | {_fmt(m['settling_time'])} | {m['iae']:.4f} |")
-    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures] + [""]
+    lines += ["", "## The paper's figures, one by one", "",
+              "Each beside the paper's figure of the same number: same quantities, axes and time windows (the paper "
+              "gives zoom windows only for Fig. 8; Figs. 10 and 12 use the same).", ""]
+    for f in paper_figures:
+        lines += [f"**Fig. {f['number']}** ({f['caption']}). {f['comparison']}", "", f"![Fig. {f['number']}]({f['file']})",
+                  ""]
+    lines += ["## Our figures", "", "The response with the error beneath it, for every scenario (the paper shows the "
+              "error only for PD, Fig. 6).", ""] + [f"![{f}]({f})" for f in figures] + [""]
     return "\n".join(lines)
