@@ -261,10 +261,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {out} exists and is not a directory")
     fmu_path = _resolve_fmu(args.fmu)
+    if args.chunk is not None and not 1 <= args.chunk <= 1024:
+        raise UsageError(f"--chunk: {args.chunk} is out of range; allowed: 1 to 1024 cases per lockstep batch")
     outcome = run_study(study, fmu_path, out, scheduler=args.scheduler, workers=args.workers,
-                        save_runs=args.save_runs)
+                        save_runs=args.save_runs, chunk=args.chunk)
     print(f"{out}: {outcome['done']} of {outcome['cases']} cases in metrics.csv and metrics.parquet"
-          + (f", {outcome['figure']}" if outcome["figure"] else ""))
+          + (f", {outcome['figure']}" if outcome["figure"] else "")
+          + (f"; {outcome['failed']} failed (their rows say why)" if outcome.get("failed") else ""))
     if outcome["interrupted"]:
         print("spherebot: interrupted; run the same command again to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -426,6 +429,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a LocalCluster)")
     sweep.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: all cores)")
     sweep.add_argument("--save-runs", action="store_true", help="also write every run's CSV into DIR/runs")
+    sweep.add_argument("--chunk", type=int, metavar="N",
+                       help="cases per lockstep batch (default: one chunk per worker, at most 128)")
     sweep.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     sweep.set_defaults(handler=_cmd_sweep)
 
@@ -453,9 +458,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is signal.SIG_DFL:  # SIGTERM as Ctrl-C: exit 130, what is done kept
+        signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    try:
+        return _dispatch(args)
+    finally:
+        if previous is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(args) -> int:
     if args.debug:
         return args.handler(args)
     from cosim.errors import ConfigurationError, FMIStatusError, RunFailed
@@ -470,7 +492,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"spherebot: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("spherebot: interrupted", file=sys.stderr)
+        print("spherebot: interrupted; what was finished is kept", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`): not an error of ours
         import os

@@ -107,7 +107,8 @@ def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
     (study_dir / "many.toml").write_text(STUDY.replace("draws = 2", "draws = 10"))
     out = study_dir / "many"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study_dir / "many.toml"), "--out",
-                             str(out), "--workers", "2", "--fmu", str(fmu_path)], cwd=ROOT, stderr=subprocess.PIPE,
+                             str(out), "--workers", "2", "--chunk", "2", "--fmu", str(fmu_path)], cwd=ROOT,
+                            stderr=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list((out / "cases").glob("*.json"))) < 2:
@@ -121,3 +122,73 @@ def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
     for path in done:
         json.loads(path.read_text())  # every case file is whole
     assert len(pd.read_csv(out / "metrics.csv")) == len(done)
+
+
+def test_chunked_results_equal_single_runs(study_dir, fmu_path):
+    """Lockstep chunks give each case what the single-run master gives it alone (noise-free: within 1e-9)."""
+    from cosim.apps.sweep import _case_row, case_id, case_scenario, plan_chunks
+    from cosim.master import run
+
+    (study_dir / "quiet.toml").write_text(STUDY.replace('"noise.seed" = { integers = [0, 99] }\n', ""))
+    study = load_study(study_dir / "quiet.toml")
+    assert [len(c) for c in plan_chunks(study, study.cases, workers=2)] == [4, 4]
+    out = study_dir / "chunked"
+    assert main(["sweep", str(study_dir / "quiet.toml"), "--out", str(out), "--workers", "2", "--fmu",
+                 str(fmu_path)]) == 0
+    frame = pd.read_csv(out / "metrics.csv").set_index("case")
+    for overrides in study.cases:
+        alone = _case_row(study, case_id(overrides), overrides, run(case_scenario(study, overrides), study.controller,
+                                                                    fmu_path, "cs"))
+        for name in ("worst_settling_time", "iae", "worst_overshoot", "worst_takeover_ratio"):
+            assert frame.loc[case_id(overrides), name] == pytest.approx(alone[name], rel=1e-9, abs=1e-12), name
+
+
+def test_a_killed_worker_loses_no_case(study_dir, fmu_path):
+    import psutil
+
+    (study_dir / "short.toml").write_text(SHORT.replace("stop_time = 0.5", "stop_time = 3.0"))
+    (study_dir / "many.toml").write_text(STUDY.replace("draws = 2", "draws = 8"))
+    out = study_dir / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study_dir / "many.toml"), "--out",
+                             str(out), "--workers", "2", "--chunk", "2", "--fmu", str(fmu_path)], cwd=ROOT,
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list((out / "cases").glob("*.json"))) < 4:
+        time.sleep(0.1)
+    workers = [p for p in psutil.Process(proc.pid).children(recursive=True)
+               if "multiprocessing" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+    assert workers, "no worker process found"
+    workers[0].kill()  # SIGKILL: no chance to clean up
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    frame = pd.read_csv(out / "metrics.csv")
+    study = load_study(study_dir / "many.toml")
+    assert len(frame) == len(study.cases) == frame["case"].nunique() and frame["complete"].all()
+
+
+def test_figure_shows_a_distribution_per_grid_value_and_counts_never_settled(tmp_path):
+    from cosim.apps.sweep import Study, sweep_figure
+
+    rows = []
+    for rate in (1.0, 10.0, 100.0):  # a geometric grid
+        for draw in range(5):
+            never = rate == 1.0 and draw < 3  # three of five draws at alpha = 1 never settle
+            rows.append({"case": f"{rate}-{draw}", "controller.learning_rate": rate,
+                         "worst_settling_time": float("inf") if never else 1.0 / rate + 0.01 * draw,
+                         "iae": 0.1 * draw + 1.0 / rate, "worst_takeover_ratio": 0.01 * draw})
+    study = Study(tmp_path / "s.toml", {}, "nominal", "nominal", "pid-fnn", "cs", [], ["controller.learning_rate"])
+    fig = sweep_figure(rows, study)
+    settling, iae, takeover = fig.axes
+    assert settling.get_xscale() == "log" and iae.get_xscale() == "log"
+    assert settling.get_ylabel() == "worst 2 % settling time [s]" and iae.get_ylabel() == "IAE over the run [rad]"
+    # one box per grid value with finite draws (whiskers: 2 lines per box, plus caps and medians)
+    medians = [line for line in settling.get_lines() if line.get_linestyle() == "-" and len(line.get_xdata()) == 2]
+    assert len(medians) >= 3
+    notes = [t.get_text() for t in settling.texts]
+    assert notes == ["3 of 5\nnever"]  # counted and shown, not dropped
+    points = sum(len(line.get_xdata()) for line in settling.get_lines() if line.get_marker() == ".")
+    assert points == 12  # every finite draw is drawn
+    heat = sweep_figure([{**r, "plant.zeta": 0.2 + 0.1 * (k % 2)} for k, r in enumerate(rows)],
+                        Study(tmp_path / "s.toml", {}, "nominal", "nominal", "pid-fnn", "cs", [],
+                              ["controller.learning_rate", "plant.zeta"]))
+    assert heat.axes[0].images and "never" in " ".join(t.get_text() for t in heat.axes[0].texts)

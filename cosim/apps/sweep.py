@@ -187,17 +187,10 @@ def _worker_fmu(fmu_bytes: bytes) -> str:
     return _WORKER_FMUS[digest]
 
 
-def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save_run: bool) -> dict:
-    """Run one case on a worker: its own FMU instance; returns and stores its metrics row."""
-    from ..master import run
-    from ..metrics import run_metrics
-    from ..metrics import takeover_ratios
-    from ..results import atomic_write, write_run
+def _case_row(study: Study, identifier: str, overrides: dict, result) -> dict:
+    """A case's metrics row from its run."""
+    from ..metrics import run_metrics, takeover_ratios
 
-    identifier = case_id(overrides)
-    scenario = case_scenario(study, overrides)
-    fmu_path = _worker_fmu(fmu_bytes)
-    result = run(scenario, study.controller, fmu_path, study.mode)
     row = {"case": identifier, **overrides, "complete": result.complete, "diverged": result.diverged,
            "max_abs_tau_rate": result.max_abs_tau_rate, "wall_time": result.wall_time}
     if result.complete:
@@ -210,7 +203,14 @@ def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save
     else:
         row.update(worst_settling_time=math.inf, mean_settling_time=math.inf, worst_abs_steady_state_error=math.inf,
                    worst_overshoot=math.inf, iae=math.inf, worst_takeover_ratio=None)
-    out = Path(out_dir)
+    return row
+
+
+def _store(study, overrides, result, fmu_path, out: Path, save_run: bool) -> dict:
+    from ..results import atomic_write, write_run
+
+    identifier = case_id(overrides)
+    row = _case_row(study, identifier, overrides, result)
     if save_run:
         (out / "runs").mkdir(exist_ok=True)
         write_run(out / "runs" / f"{identifier}.csv", result, fmu_path)
@@ -218,60 +218,190 @@ def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save
     return row
 
 
-def _figure(out: Path, rows: list[dict], grid_axes: list[str]) -> str | None:
-    import matplotlib
+def _failed_row(study: Study, overrides: dict, exc: BaseException, out: Path) -> dict:
+    """A case that raised: recorded as failed with its message, so the sweep goes on and the row says why."""
+    from ..results import atomic_write
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    identifier = case_id(overrides)
+    row = {"case": identifier, **overrides, "complete": False, "diverged": False, "failed": True,
+           "error": f"{type(exc).__name__}: {exc}"}
+    atomic_write(out / "cases" / f"{identifier}.json", (json.dumps(row, allow_nan=True) + "\n").encode())
+    return row
 
-    if not 1 <= len(grid_axes) <= 2:
+
+def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save_run: bool) -> dict:
+    """Run one case on a worker: its own FMU instance; returns and stores its metrics row."""
+    from ..master import run
+
+    fmu_path = _worker_fmu(fmu_bytes)
+    try:
+        result = run(case_scenario(study, overrides), study.controller, fmu_path, study.mode)
+    except Exception as exc:  # one bad case must not abort the sweep
+        return _failed_row(study, overrides, exc, Path(out_dir))
+    return _store(study, overrides, result, fmu_path, Path(out_dir), save_run)
+
+
+def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, out_dir: str, save_run: bool) -> list[dict]:
+    """Run a chunk of lockstep-compatible cases as one batch on a worker; each case's row is stored as it would be
+    alone (cases/<id>.json, atomically), so a chunk cut short loses nothing already stored."""
+    from ..batch import run_batch
+
+    fmu_path = _worker_fmu(fmu_bytes)
+    scenarios = [case_scenario(study, overrides) for overrides in chunk]
+    try:
+        results = run_batch(scenarios, study.controller, fmu_path)
+    except Exception:  # e.g. one instance's FMI call failed: run the cases alone, each recorded on its own
+        return [run_case(study, overrides, fmu_bytes, out_dir, save_run) for overrides in chunk]
+    return [_store(study, overrides, result, fmu_path, Path(out_dir), save_run)
+            for overrides, result in zip(chunk, results)]
+
+
+def lockstep_key(study: Study, overrides: dict):
+    """Cases with equal keys can run in one batch (run_batch's constraints); None: run alone."""
+    if study.mode != "cs":
         return None
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    if len(grid_axes) == 1:
-        (x,) = grid_axes
-        pts = sorted((r[x], r["worst_settling_time"]) for r in rows if x in r)
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-")
-        ax.set_xlabel(x)
-        ax.set_ylabel("worst 2 % settling time [s]")
-    else:
-        x, y = grid_axes
-        xs = sorted({r[x] for r in rows})
-        ys = sorted({r[y] for r in rows})
-        grid = np.full((len(ys), len(xs)), np.nan)
-        for r in rows:
-            values = [q["worst_settling_time"] for q in rows if q[x] == r[x] and q[y] == r[y]]
-            finite = [v for v in values if math.isfinite(v)]
-            grid[ys.index(r[y]), xs.index(r[x])] = np.mean(finite) if finite else np.nan
-        image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
-        ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        fig.colorbar(image, label="worst 2 % settling time [s] (blank: never settles)")
-    ax.set_title("sweep: settling time")
-    fig.tight_layout()
-    partial = out / "figure.png.partial"
-    fig.savefig(partial, format="png", dpi=110)
-    plt.close(fig)
-    os.replace(partial, out / "figure.png")
+    s = case_scenario(study, overrides)
+    if any(abs(t / s.step - round(t / s.step)) > 1e-9 for t, _ in s.damping):
+        return None
+    config = s.controller_config(study.controller)
+    return (s.step, s.stop_time, config.n_error_sets, config.n_error_rate_sets)
+
+
+def plan_chunks(study: Study, cases: list[dict], workers: int, chunk: int | None = None) -> list[list[dict]]:
+    """Cases grouped by lockstep key and cut into chunks. With `chunk` None, one chunk per worker, at most 128
+    cases: a batch's cost per step is mostly fixed (tens of NumPy calls), so larger chunks run faster per case,
+    and 128 bounds a worker's memory (a chunk holds its rows, about 2 MB per case of 15 s, until its rows are
+    reduced to metrics)."""
+    groups: dict = {}
+    alone = []
+    for c in cases:
+        key = lockstep_key(study, c)
+        (alone.append([c]) if key is None else groups.setdefault(key, []).append(c))
+    size = chunk or max(1, min(128, math.ceil(len(cases) / max(1, workers))))
+    chunks = [g[k:k + size] for g in groups.values() for k in range(0, len(g), size)]
+    return chunks + alone
+
+
+FIGURE_MEASURES = (("worst_settling_time", "worst 2 % settling time [s]"), ("iae", "IAE over the run [rad]"),
+                   ("worst_takeover_ratio", "worst takeover RMS(tau_c)/RMS(tau_n)"))
+
+
+def _geometric(values) -> bool:
+    """A grid like 1, 3, 10, 30 or 10, 100, 1000: drawn on a log axis."""
+    v = sorted(values)
+    if len(v) < 3 or v[0] <= 0:
+        return False
+    ratios = [b / a for a, b in zip(v, v[1:])]
+    return max(ratios) / min(ratios) < 3.5 and max(ratios) >= 2.5
+
+
+def _figure(out: Path, rows: list[dict], study: Study) -> str | None:
+    from .style import save_figure
+
+    fig = sweep_figure(rows, study)
+    if fig is None:
+        return None
+    save_figure(fig, out / "figure.png")
     return "figure.png"
 
 
+def sweep_figure(rows: list[dict], study: Study):
+    """Small multiples, one panel per measure: the draws' distribution per grid value (box and points), with
+    the runs that never settle (or failed) counted and shown, never dropped; a heat map for two grid axes;
+    log axes for geometric grids. None for three or more grid axes."""
+    import numpy as np
+
+    from .style import pyplot
+
+    axes_names = list(study.grid_axes)
+    if len(axes_names) > 2:
+        return None
+    measures = [(m, label) for m, label in FIGURE_MEASURES
+                if m != "worst_takeover_ratio" or study.controller.endswith("fnn")]
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(measures), figsize=(4.2 * len(measures), 3.8), squeeze=False)
+    draws = max(1, len(rows) // max(1, len({tuple(r.get(a) for a in axes_names) for r in rows})))
+    for ax, (measure, label) in zip(axes[0], measures):
+        def value(r):
+            v = r.get(measure)
+            return math.nan if v is None or r.get("failed") else float(v)
+
+        if len(axes_names) == 2:
+            x, y = axes_names
+            xs, ys = sorted({r[x] for r in rows}), sorted({r[y] for r in rows})
+            grid = np.full((len(ys), len(xs)), np.nan)
+            never = np.zeros((len(ys), len(xs)), dtype=int)
+            for i, yv in enumerate(ys):
+                for j, xv in enumerate(xs):
+                    cell = [value(r) for r in rows if r[x] == xv and r[y] == yv]
+                    finite = [v for v in cell if math.isfinite(v)]
+                    grid[i, j] = np.mean(finite) if finite else np.nan
+                    never[i, j] = len(cell) - len(finite)
+            image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+            for i in range(len(ys)):
+                for j in range(len(xs)):
+                    if never[i, j]:
+                        ax.text(j, i, f"{never[i, j]} never", ha="center", va="center", fontsize=7, color="red")
+            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
+            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+            ax.set_xlabel(x)
+            ax.set_ylabel(y)
+            fig.colorbar(image, ax=ax, label=f"mean of the finite draws: {label}")
+            continue
+        if axes_names:
+            (x,) = axes_names
+            xs = sorted({r[x] for r in rows})
+            log = _geometric(xs)
+            groups = [[value(r) for r in rows if r[x] == xv] for xv in xs]
+        else:
+            x, xs, log, groups = "all cases", [0.0], False, [[value(r) for r in rows]]
+        if log:
+            ax.set_xscale("log")  # before anything is placed in data coordinates
+        finite = [[v for v in g if math.isfinite(v)] for g in groups]
+        widths = [(xv * 0.35 if log else (min(np.diff(xs)) * 0.5 if len(xs) > 1 else 0.5)) for xv in xs]
+        positions = list(xs)
+        rng = np.random.default_rng(0)
+        for pos, width, values in zip(positions, widths, finite):
+            if values:
+                jitter = (rng.uniform(-0.25, 0.25, len(values)) * width) if len(values) > 1 else np.zeros(1)
+                ax.plot(np.asarray(pos) + jitter, values, ".", color="tab:blue", alpha=0.5, markersize=4)
+        drawable = [(p, w, v) for p, w, v in zip(positions, widths, finite) if len(v) > 1]
+        if drawable:
+            ax.boxplot([v for _, _, v in drawable], positions=[p for p, _, _ in drawable],
+                       widths=[w for _, w, _ in drawable], manage_ticks=False, showfliers=False)
+        for pos, g, values in zip(positions, groups, finite):
+            if len(g) > len(values):
+                note = ax.annotate(f"{len(g) - len(values)} of {len(g)}\nnever", (pos, 0.98),
+                                   xycoords=("data", "axes fraction"), ha="center", va="top", fontsize=7, color="red")
+                note.set_in_layout(False)
+        if not any(finite):
+            ax.set_yticks([])
+        if len(xs) > 1:
+            margin = (xs[-1] / xs[0]) ** 0.12 if log else 0.12 * (xs[-1] - xs[0])
+            ax.set_xlim(xs[0] / margin, xs[-1] * margin) if log else ax.set_xlim(xs[0] - margin, xs[-1] + margin)
+        ax.set_xlabel(x)
+        ax.set_ylabel(label)
+    fig.suptitle(f"sweep of {len(rows)} cases ({draws} draw{'s' if draws != 1 else ''} per grid value); red: "
+                 "runs that never settle or failed, counted")
+    fig.tight_layout()
+    return fig
+
+
 def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, workers: int | None = None,
-              save_runs: bool = False, stream=None) -> dict:
-    """Run every case not done yet on Dask; then write metrics.csv, metrics.parquet and figure.png."""
+              save_runs: bool = False, stream=None, chunk: int | None = None) -> dict:
+    """Run every case not done yet on Dask, in lockstep chunks; then write metrics.csv, metrics.parquet, figure.png."""
     import sys
 
     import pandas as pd
     from dask.distributed import Client, LocalCluster, as_completed
 
     from ..results import atomic_write
+    from .progress import Progress
 
     stream = stream or sys.stderr
     out = Path(out_dir)
     (out / "cases").mkdir(parents=True, exist_ok=True)
-    done = {p.stem for p in (out / "cases").glob("*.json")}
+    done = {p.stem for p in (out / "cases").glob("*.json") if _readable_case(p)}
     todo = [c for c in study.cases if case_id(c) not in done]
     print(f"{len(study.cases)} cases, {len(study.cases) - len(todo)} already done, {len(todo)} to run", file=stream)
     fmu_bytes = Path(fmu_path).read_bytes()
@@ -284,26 +414,38 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                    processes=True, dashboard_address=None)
             client = Client(cluster)
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
+        chunks = plan_chunks(study, todo, n_workers, chunk)
         try:
             shared = client.scatter(fmu_bytes, broadcast=True)
-            futures = [client.submit(run_case, study, c, shared, str(out), save_runs, key=f"case-{case_id(c)}",
-                                     pure=False) for c in todo]
-            finished = 0
+            futures = {}
+            for part in chunks:
+                key = f"chunk-{case_id({'cases': [case_id(c) for c in part]})}"
+                if len(part) == 1 and lockstep_key(study, part[0]) is None:
+                    futures[client.submit(run_case, study, part[0], shared, str(out), save_runs, key=key,
+                                          pure=False)] = 1
+                else:
+                    futures[client.submit(run_chunk, study, part, shared, str(out), save_runs, key=key,
+                                          pure=False)] = len(part)
+            with Progress(len(todo), "sweep", stream=stream) as progress:
+                try:
+                    for future in as_completed(futures):
+                        rows = future.result()
+                        rows = rows if isinstance(rows, list) else [rows]
+                        progress.update(len(rows), failed=sum(bool(r.get("failed")) for r in rows))
+                except KeyboardInterrupt:
+                    interrupted = True
+                    client.cancel(list(futures))
+        except KeyboardInterrupt:  # while the cluster starts or stops: what is stored stays, a rerun resumes
+            interrupted = True
+        finally:
             try:
-                for future in as_completed(futures):
-                    future.result()
-                    finished += 1
-                    print(f"\r[{finished}/{len(todo)}] cases done" if stream.isatty() else
-                          f"[{finished}/{len(todo)}] case {future.key[5:]} done", end="\n" if not stream.isatty()
-                          or finished == len(todo) else "", file=stream, flush=True)
+                client.close()
+                if cluster is not None:
+                    cluster.close()
             except KeyboardInterrupt:
                 interrupted = True
-                client.cancel(futures)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    rows = [json.loads(p.read_text()) for p in sorted((out / "cases").glob("*.json"))]
+    rows = [json.loads(p.read_text()) for p in sorted((out / "cases").glob("*.json")) if _readable_case(p)]
     wanted = {case_id(c) for c in study.cases}
     rows = [r for r in rows if r["case"] in wanted]
     frame = pd.DataFrame(rows)
@@ -311,5 +453,16 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     parquet_partial = out / "metrics.parquet.partial"
     frame.to_parquet(parquet_partial, index=False)
     os.replace(parquet_partial, out / "metrics.parquet")
-    figure = _figure(out, rows, study.grid_axes) if rows else None
-    return {"cases": len(study.cases), "done": len(rows), "interrupted": interrupted, "figure": figure}
+    figure = _figure(out, rows, study) if rows else None
+    failed = sum(bool(r.get("failed")) for r in rows)
+    return {"cases": len(study.cases), "done": len(rows), "interrupted": interrupted, "figure": figure,
+            "failed": failed}
+
+
+def _readable_case(path: Path) -> bool:
+    """A case file that is whole JSON with its id: anything else (a foreign or torn file) is run again."""
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(row, dict) and row.get("case") == path.stem
