@@ -298,7 +298,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from cosim.apps.bench import run_benchmark
 
-    run_benchmark(_resolve_fmu(args.fmu), repeats=args.repeats)
+    if args.repeats < 1:
+        raise UsageError(f"--repeats: {args.repeats} is out of range; allowed: an integer >= 1")
+    if args.sweep_cases < 0:
+        raise UsageError(f"--sweep-cases: {args.sweep_cases} is out of range; allowed: an integer >= 0")
+    run_benchmark(_resolve_fmu(args.fmu), repeats=args.repeats, sweep_cases=args.sweep_cases)
     return 0
 
 
@@ -454,6 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="measure where a paper run's time goes (table with ratios)")
     bench.add_argument("--repeats", type=int, default=3, metavar="N", help="best of N for each row (default 3)")
     bench.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+    bench.add_argument("--sweep-cases", type=int, default=0, metavar="N",
+                       help="also time a sweep of N noisy cases with its peak memory (e.g. 10000; minutes)")
     bench.set_defaults(handler=_cmd_bench)
     return parser
 

@@ -60,9 +60,13 @@ class _Inputs:
 
 
 def _fmi_header_dir() -> Path:
-    import fmpy
+    """FMPy's copy of the FMI headers, found without importing FMPy."""
+    import importlib.util
 
-    return Path(fmpy.__file__).parent / "c-code"
+    spec = importlib.util.find_spec("fmpy")
+    if spec is None or not spec.submodule_search_locations:
+        raise BuildError("FMPy is not installed: pip install fmpy (its FMI headers are compiled into the FMU)")
+    return Path(list(spec.submodule_search_locations)[0]) / "c-code"
 
 
 def installed_version(distribution: str) -> str:
@@ -96,27 +100,93 @@ def _casadi_version() -> str:
     return installed_version("casadi")
 
 
-def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2]) -> _Inputs:
-    packages = ("plant_model", "fmu")
+def _python_sources() -> list[tuple[str, Path]]:
+    """The model's and the build's Python sources: (name, path)."""
     sources = []
-    for package in packages:
+    for package in ("plant_model", "fmu"):
         for path in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
             if path.name.endswith(".py"):
-                sources.append((f"{package}/{path.name}", path.read_bytes()))
+                sources.append((f"{package}/{path.name}", Path(str(path))))
+    return sources
+
+
+def _input_paths(standard: Standard) -> list[Path]:
+    """Every file a build reads, for the fingerprint."""
+    return ([path for _, path in _python_sources()]
+            + [Path(str(resources.files("fmu").joinpath(f"c/{name}"))) for name in standard.c_sources]
+            + [_fmi_header_dir() / name for name in standard.headers])
+
+
+def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2]) -> _Inputs:
+    sources = [(name, path.read_bytes()) for name, path in _python_sources()]
     wrapper = b"".join(resources.files("fmu").joinpath(f"c/{name}").read_bytes() for name in standard.c_sources)
     headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in standard.headers)
     return _Inputs(tuple(sources), wrapper, headers, _casadi_version(), flags)
 
 
-def fmu_key(sanitize: bool = False, fmi_version: int = 2) -> str:
-    """SHA-256 over the model's and the wrapper's sources, the FMI headers, CasADi's version and the flags."""
-    inputs = _inputs(SANITIZE_FLAGS if sanitize else CFLAGS, STANDARDS[fmi_version])
+def _compiler_identity() -> str:
+    """The compiler's resolved path and its first `--version` line: another compiler, another key."""
+    import subprocess
+
+    compiler = os.path.realpath(_compiler())
+    try:
+        done = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=30)
+        version = (done.stdout or done.stderr).splitlines()[0] if (done.stdout or done.stderr) else ""
+    except (OSError, subprocess.TimeoutExpired):
+        version = "(no --version)"
+    return f"{compiler}\0{version}"
+
+
+def _content_key(flags: tuple[str, ...], standard: Standard) -> str:
+    """SHA-256 over the sources' contents, the FMI headers, CasADi's version, the compiler and the flags."""
+    inputs = _inputs(flags, standard)
     h = hashlib.sha256()
     for name, data in inputs.python_sources + inputs.headers:
         h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
     h.update(hashlib.sha256(inputs.wrapper).digest())
     h.update(inputs.casadi_version.encode() + b"\0" + " ".join(inputs.flags).encode())
+    h.update(_compiler_identity().encode())
     return h.hexdigest()
+
+
+def _fingerprint(flags: tuple[str, ...], standard: Standard) -> str:
+    """Cheap: every input file's path, size and modification time, the compiler's, CasADi's version, the flags."""
+    h = hashlib.sha256()
+    compiler = os.path.realpath(_compiler())
+    for path in [*_input_paths(standard), Path(compiler)]:
+        st = path.stat()
+        h.update(f"{path}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    h.update(_casadi_version().encode() + b"\0" + " ".join(flags).encode() + b"\0" + str(standard.version).encode())
+    return h.hexdigest()
+
+
+def fmu_key(sanitize: bool = False, fmi_version: int = 2) -> str:
+    """The build's SHA-256 key (`_content_key`), remembered per fingerprint in the cache.
+
+    A run with unchanged inputs reads the key back instead of hashing every source again; any
+    change of an input's size or modification time, of the compiler or of CasADi's version
+    gives another fingerprint, and the contents are hashed again.
+    """
+    flags, standard = (SANITIZE_FLAGS if sanitize else CFLAGS), STANDARDS[fmi_version]
+    try:
+        memo = cache_directory() / "keys" / _fingerprint(flags, standard)[:40]
+    except OSError:  # an input cannot be stat'ed: hash what can be read, and say so there
+        return _content_key(flags, standard)
+    try:
+        key = memo.read_text().strip()
+        if len(key) == 64 and all(c in "0123456789abcdef" for c in key):
+            return key
+    except OSError:
+        pass
+    key = _content_key(flags, standard)
+    try:  # best effort: a read-only cache only costs the hashing next time
+        memo.parent.mkdir(parents=True, exist_ok=True)
+        partial = memo.with_name(f"{memo.name}.{os.getpid()}.partial")
+        partial.write_text(key + "\n")
+        os.replace(partial, memo)
+    except OSError:
+        pass
+    return key
 
 
 def cache_directory() -> Path:

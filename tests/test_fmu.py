@@ -296,18 +296,45 @@ def test_model_exchange_event_mode_round_trip(me):
     me.fmu.terminate()
 
 
-def test_changed_model_rebuilds(fmu_cache, monkeypatch):
+def test_changed_model_rebuilds(fmu_cache, monkeypatch, tmp_path):
+    """The remembered key is used only while every input is as it was: a changed source gets a new key."""
+    from fmu import build as fmu_build
+
+    extra = tmp_path / "extra.py"
+    extra.write_text("# one")
+    original_sources = fmu_build._python_sources
+    monkeypatch.setattr(fmu_build, "_python_sources", lambda: original_sources() + [("plant_model/extra.py", extra)])
+    key = fmu_build.fmu_key()
+    assert fmu_build.fmu_key() == key  # remembered
+    extra.write_text("# two, changed")
+    changed = fmu_build.fmu_key()
+    assert changed != key and fmu_build.fmu_key() == changed
+
+
+def test_a_remembered_key_does_not_hash_the_sources_again(fmu_cache, monkeypatch):
     from fmu import build as fmu_build
 
     key = fmu_build.fmu_key()
-    original = fmu_build._inputs
 
-    def changed(flags, standard=fmu_build.STANDARDS[2]):
-        inputs = original(flags, standard)
-        return fmu_build._Inputs(inputs.python_sources + (("plant_model/extra.py", b"# changed"),), inputs.wrapper,
-                                 inputs.headers, inputs.casadi_version, inputs.flags)
+    def no_hashing(*args):
+        raise AssertionError("the sources were hashed again")
 
-    monkeypatch.setattr(fmu_build, "_inputs", changed)
+    monkeypatch.setattr(fmu_build, "_content_key", no_hashing)
+    assert fmu_build.fmu_key() == key
+
+
+def test_another_compiler_rebuilds(fmu_cache, monkeypatch, tmp_path):
+    """CC naming another compiler (here a wrapper that reports another version) gives another key and GUID."""
+    import shutil
+
+    from fmu import build as fmu_build
+
+    key = fmu_build.fmu_key()
+    wrapper = tmp_path / "othercc"
+    wrapper.write_text(f'#!/bin/sh\nif [ "$1" = "--version" ]; then echo "othercc 99.1"; exit 0; fi\n'
+                       f'exec {shutil.which("gcc") or shutil.which("cc")} "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("CC", str(wrapper))
     assert fmu_build.fmu_key() != key
 
 

@@ -6,8 +6,10 @@ FMU's doStep), (c) the controller step alone, (d) an in-process loop over the Ca
 ODE Function (no FMU), (e) a compiled lower bound: plant and controller generated to C
 by CasADi and looped in C, (f) the plain NumPy loop of cosim/numpy_baseline.py; then
 (g) a batch of 128 runs stepped in lockstep, per run; then whole processes:
-`spherebot simulate` and the NumPy script, and the start-up of `spherebot simulate` (a
-one-step scenario).
+`spherebot simulate` and the NumPy script, the start-up of `spherebot simulate` (a
+one-step scenario), the hand-written FMPy loop (cosim/apps/fmpy_loop.py), a sweep of 128
+noisy cases on a LocalCluster against one batch of the same cases, and with --sweep-cases N
+a sweep of N cases with its wall time and peak memory.
 """
 
 from __future__ import annotations
@@ -23,6 +25,50 @@ from pathlib import Path
 __all__ = ["run_benchmark"]
 
 NUMPY_LOOP = ["-m", "cosim.apps.numpy_baseline"]  # run as its own process, from any installation
+FMPY_LOOP = ["-m", "cosim.apps.fmpy_loop"]  # the hand-written FMPy loop around our FMU, likewise
+SWEEP_STUDY = """[study]
+scenario = "noisy"
+controller = "pid-fnn"
+[random]
+draws = {draws}
+seed = 1
+"noise.seed" = {{ integers = [0, 1000000] }}
+"""
+
+
+def _sweep_process(draws: int, fmu_path, workers: int = 2) -> tuple[float, float]:
+    """Wall time [s] and peak memory [MiB, summed over the sweep's processes] of `spherebot sweep`."""
+    import threading
+
+    import psutil
+
+    with tempfile.TemporaryDirectory() as d:
+        study = Path(d) / "study.toml"
+        study.write_text(SWEEP_STUDY.format(draws=draws))
+        cmd = [sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out", str(Path(d) / "out"), "--workers",
+               str(workers), "--fmu", str(fmu_path)]
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        peak = [0.0]
+
+        def sample():
+            root = psutil.Process(proc.pid)
+            while proc.poll() is None:
+                try:
+                    tree = [root, *root.children(recursive=True)]
+                    peak[0] = max(peak[0], sum(p.memory_info().rss for p in tree if p.is_running()))
+                except psutil.Error:
+                    pass
+                time.sleep(0.2)
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        _, err = proc.communicate()
+        wall = time.perf_counter() - start
+        sampler.join()
+        if proc.returncode != 0:
+            raise RuntimeError(f"the sweep failed: {err.strip().splitlines()[-1:]}")
+    return wall, peak[0] / 2**20
 
 
 def _best(fn, repeats):
@@ -224,7 +270,7 @@ def _process(cmd, repeats, env=None):
     return min(times)
 
 
-def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
+def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: int = 0) -> dict:
     """Measure every row, print the table with ratios, and return the numbers (seconds and us/step)."""
     from cosim.master import run
     from cosim.scenario import load_scenario
@@ -259,6 +305,17 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     numpy_process = _process([sys.executable, *NUMPY_LOOP], repeats)
     numpy_loop_time = min(float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True, text=True,
                                                check=True).stdout.split(",")[-1].split()[0]) for _ in range(repeats))
+    fmpy_process = _process([sys.executable, *FMPY_LOOP, str(fmu_path)], repeats)
+    # the sweep against one batch of the same 128 noisy cases in this process
+    from cosim.apps.sweep import case_scenario, load_study
+
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "study.toml").write_text(SWEEP_STUDY.format(draws=128))
+        study = load_study(Path(d) / "study.toml")
+        noisy = [case_scenario(study, c) for c in study.cases]
+    one_batch, _ = _best(lambda: run_batch(noisy, "pid-fnn", fmu_path), 1)
+    sweep_128, sweep_128_memory = _sweep_process(128, fmu_path)
+    big = _sweep_process(sweep_cases, fmu_path) if sweep_cases else None
     rows["(f) plain NumPy loop"] = numpy_loop_time / steps
 
     env = dict(os.environ)
@@ -288,6 +345,14 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
     print(f"| `python -m cosim.apps.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
     print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)
+    print(f"| `python -m cosim.apps.fmpy_loop` (hand-written FMPy loop, NumPy controller) | {fmpy_process:.3f} | "
+          f"simulate is {simulate_process / fmpy_process:.3f} of it |", file=stream)
+    print(f"| `spherebot sweep` of 128 noisy PID + FNN cases, LocalCluster with 2 workers | {sweep_128:.3f} | "
+          f"{sweep_128 / one_batch:.3f} of one run_batch of the same 128 ({one_batch:.3f} s); peak "
+          f"{sweep_128_memory:.0f} MiB |", file=stream)
+    if big:
+        print(f"| `spherebot sweep` of {sweep_cases} noisy PID + FNN cases, 2 workers | {big[0]:.1f} | peak memory "
+              f"{big[1]:.0f} MiB (all processes) |", file=stream)
     single = rows["(b) CS master, fmi2DoStep"]
     batched = rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"]
     print("", file=stream)
@@ -296,6 +361,8 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout) -> dict:
           f"(faster master minus the compiled closed loop)", file=stream)
     print(f"final omega: ME {me.rows[-1][2]:.12f}, CS {cs.rows[-1][2]:.12f}, CasADi loop {casadi_omega:.12f}, "
           f"compiled {best[1]:.12f} rad/s", file=stream)
-    return {"per_step": rows, "batch_speedup": single / batched, "simulate_process": simulate_process, "numpy_process": numpy_process,
+    return {"per_step": rows, "batch_speedup": single / batched, "simulate_process": simulate_process,
+            "numpy_process": numpy_process, "fmpy_process": fmpy_process, "sweep_128": sweep_128,
+            "one_batch_128": one_batch, "sweep_big": big,
             "startup": startup, "overhead": overhead, "final_omega": (me.rows[-1][2], cs.rows[-1][2], casadi_omega,
                                                                       best[1])}
