@@ -17,8 +17,9 @@ class ControllerConfigError(ValueError):
     """A controller setting is outside its allowed range."""
 
 
-def _setting(default, rule: str, doc: str):
-    return field(default=default, metadata={"rule": rule, "doc": doc})
+def _setting(default, rule: str, doc: str, upper: float | None = None):
+    # upper: the largest value under which a run works or diverges cleanly (far beyond any useful setting)
+    return field(default=default, metadata={"rule": rule, "doc": doc, "upper": upper})
 
 
 @dataclass(frozen=True)
@@ -66,19 +67,19 @@ class ControllerConfig:
     """
 
     kind: str = _setting("pid-fnn", "kind", "controller kind")
-    k_p: float = _setting(1.0, "positive", "proportional gain")
-    k_d: float = _setting(0.05, "non-negative", "derivative gain")
-    pi_proportional: float = _setting(1.0, "positive", "PI block proportional coefficient (paper's alpha)")
-    pi_integral: float = _setting(2.0, "non-negative", "PI block integral coefficient (paper's beta)")
-    learning_rate: float = _setting(100.0, "positive", "sliding-mode learning rate")
-    delta: float = _setting(0.05, "positive", "sgn smoothing")
+    k_p: float = _setting(1.0, "positive", "proportional gain", 1e6)
+    k_d: float = _setting(0.05, "non-negative", "derivative gain", 1e6)
+    pi_proportional: float = _setting(1.0, "positive", "PI block proportional coefficient (paper's alpha)", 1e6)
+    pi_integral: float = _setting(2.0, "non-negative", "PI block integral coefficient (paper's beta)", 1e6)
+    learning_rate: float = _setting(100.0, "positive", "sliding-mode learning rate", 1e6)
+    delta: float = _setting(0.05, "positive", "sgn smoothing", 1e6)
     n_error_sets: int = _setting(3, "count", "membership functions on the error")
     n_error_rate_sets: int = _setting(3, "count", "membership functions on the error rate")
-    error_range: float = _setting(1.0, "positive", "initial spread of the error centres")
-    error_rate_range: float = _setting(2.0, "positive", "initial spread of the error-rate centres")
-    derivative_time_constant: float = _setting(0.0, "non-negative", "derivative filter time constant")
-    sigma_floor: float = _setting(1e-3, "positive", "smallest membership width")
-    learning_dead_zone: float = _setting(0.0, "non-negative", "no adaptation while |tau_c| is below this")
+    error_range: float = _setting(1.0, "positive", "initial spread of the error centres", 1e6)
+    error_rate_range: float = _setting(2.0, "positive", "initial spread of the error-rate centres", 1e6)
+    derivative_time_constant: float = _setting(0.0, "non-negative", "derivative filter time constant", 1e3)
+    sigma_floor: float = _setting(1e-3, "positive", "smallest membership width", 1e3)
+    learning_dead_zone: float = _setting(0.0, "non-negative", "no adaptation while |tau_c| is below this", 1e6)
     width_law: str = _setting("printed", "width_law", "membership width adaptation law")
 
     def __post_init__(self) -> None:
@@ -103,6 +104,11 @@ class ControllerConfig:
                 raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: > 0")
             if rule == "non-negative" and not value >= 0:
                 raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: >= 0")
+            upper = f.metadata["upper"]
+            if upper is not None and value > upper:
+                low = "> 0" if rule == "positive" else ">= 0"
+                raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: "
+                                            f"{low} and <= {upper:g}")
             object.__setattr__(self, f.name, float(value))
 
     @property

@@ -62,8 +62,10 @@ def _helper():
                                    str(partial), str(src)], capture_output=True, text=True)
             if done.returncode != 0:
                 raise BuildError(f"compiling the batch helper failed:\n{done.stderr.strip()}")
-            shutil.copyfile(partial, str(library) + ".partial")
-            os.replace(str(library) + ".partial", library)
+            fd, staged = tempfile.mkstemp(prefix=library.name + ".", suffix=".partial", dir=library.parent)
+            os.close(fd)  # a name of its own: concurrent first runs on a fresh cache never share one
+            shutil.copyfile(partial, staged)
+            os.replace(staged, library)
     lib = ctypes.CDLL(str(library))
     f = lib.batch_exchange
     f.restype = ctypes.c_int
@@ -139,7 +141,9 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             damping.setdefault(int(round(t / h)), []).append((i, z))
 
     plants = []
-    unpacked = check_fmu(fmu_path)  # read and unpacked once; every instance loads the same library
+    from .plant_fmu import _verified
+
+    unpacked = check_fmu(fmu_path, "cs", probe=not _verified(fmu_path))  # once; every instance loads its library
     try:
         for s in scenarios:
             plant = PlantFMU(fmu_path, "cs", unpacked=unpacked)

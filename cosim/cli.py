@@ -24,6 +24,8 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     from plant_model.printing import to_latex, to_text
     from plant_model.verification import compare_symbolically, compare_with_paper
 
+    if not 1 <= args.points <= 1_000_000:
+        raise UsageError(f"--points: {args.points} is out of range; allowed: an integer from 1 to 1000000")
     eom = equations()
     render = to_latex if args.latex else to_text
     M, C, G = eom.symbols["M"], eom.symbols["C"], eom.symbols["G"]
@@ -89,10 +91,26 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if not zipfile.is_zipfile(path):
         raise UsageError(f"{path}: not an FMU (not a zip archive)")
     problems = validate_fmu(str(path))
+    problems += _master_problems(path)
     for problem in problems:
         print(f"{path}: {problem}", file=sys.stderr)
     print(f"{path}: {len(problems)} problem{'s' if len(problems) != 1 else ''} found")
     return 1 if problems else 0
+
+
+def _master_problems(path) -> list[str]:
+    """What `spherebot simulate` would refuse in this FMU (version, variables, a binary that crashes on load)."""
+    import shutil
+
+    from cosim.errors import FMUError
+    from cosim.plant_fmu import check_fmu
+
+    try:
+        md, folder = check_fmu(path, "cs")
+    except FMUError as exc:
+        return [f"spherebot simulate would refuse it: {str(exc).split(': ', 1)[-1]}"]
+    shutil.rmtree(folder, ignore_errors=True)
+    return []
 
 
 EXIT_INTERRUPTED = 130
@@ -135,9 +153,26 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from cosim.results import check_output_path, write_run
     from cosim.scenario import load_scenario
 
+    from cosim.scenario import MAX_SUBSTEPS
+
     if args.controller not in CONTROLLER_KINDS:
         raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
-    out = check_output_path(args.out)
+    if args.mode == "cs" and (args.substeps is not None or args.solver is not None):
+        raise UsageError(f"--{'substeps' if args.substeps is not None else 'solver'}: means nothing with --mode cs "
+                         "(the FMU's own solver steps; set [plant] solver_step); allowed: with --mode me")
+    if args.substeps is not None and not 1 <= args.substeps <= MAX_SUBSTEPS:
+        raise UsageError(f"--substeps: {args.substeps} is out of range; allowed: an integer from 1 to {MAX_SUBSTEPS}")
+    if args.solver == "cvode" and args.substeps is not None:
+        raise UsageError("--substeps: means nothing with --solver cvode (CVode chooses its steps); allowed: with rk4")
+    if args.log_parameters and not args.controller.endswith("-fnn"):
+        raise UsageError(f"--log-parameters: {args.controller} has no FNN whose parameters could be logged; allowed: "
+                         "with pd-fnn or pid-fnn")
+    args.substeps = 1 if args.substeps is None else args.substeps
+    args.solver = "rk4" if args.solver is None else args.solver
+    from pathlib import Path
+
+    inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu]
+    out = check_output_path(args.out, inputs)
     scenario = load_scenario(args.scenario)
     if args.seeds is not None:
         return _simulate_seeds(args, scenario, out)
@@ -176,8 +211,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if not 2 <= args.noise_seeds <= 10_000:
         raise UsageError(f"--noise-seeds: {args.noise_seeds} is out of range; allowed: an integer from 2 to 10000")
     fmu_path = _resolve_fmu(args.fmu)
-    outcome = reproduce(args.out, fmu_path, args.mode, profile=args.profile, noise_study=args.noise_study,
-                        noise_seeds=args.noise_seeds)
+    stop = _StopFlag().install()  # Ctrl-C or SIGTERM: the interrupted run's rows are written, then exit 130
+    try:
+        outcome = reproduce(args.out, fmu_path, args.mode, profile=args.profile, noise_study=args.noise_study,
+                            noise_seeds=args.noise_seeds, stop_requested=stop)
+    finally:
+        stop.restore()
     claims = outcome["claims"]
     held = sum(c["reproduced"] for c in claims)
     print(f"{args.out}: 8 runs, {args.noise_seeds} noise seeds x 2, metrics.csv, report.md (profile {args.profile}); "
@@ -196,7 +235,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from cosim.results import atomic_write, check_output_path, csv_bytes
     from cosim.scenario import load_scenario
 
-    out = check_output_path(args.out) if args.out else None
+    out = check_output_path(args.out, [args.scenario, args.fmu], sidecar=False) if args.out else None
     rates_text = args.rates or DEFAULT_RATES
     try:
         rates = [float(r) for r in rates_text.split(",")]
@@ -256,6 +295,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     from cosim.apps.sweep import load_study, run_study
 
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise UsageError(f"--workers: {args.workers} is out of range; allowed: an integer from 1 to 256")
+    if args.workers is not None and args.scheduler:
+        raise UsageError("--workers: means nothing with --scheduler (the cluster has its own workers)")
     study = load_study(args.study)
     out = Path(args.out) if args.out else Path(args.study).with_suffix("")
     if out.exists() and not out.is_dir():
@@ -278,7 +321,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     from cosim.apps.animate import animate, terminal_progress
     from cosim.results import check_output_path
 
-    out = check_output_path(args.out)
+    out = check_output_path(args.out, [args.run], sidecar=False)
     done = animate(args.run, out, fps=args.fps, speed=args.speed, start=args.start, stop=args.stop,
                    progress=terminal_progress())
     print(f"{done['path']}: {done['frames']} frames, {done['size'][0]} x {done['size'][1]} px")
@@ -290,7 +333,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from cosim.results import check_output_path
 
     panels = parse_panels(args.what)
-    out = check_output_path(args.out)
+    out = check_output_path(args.out, args.runs, sidecar=False)
     print(write_plot(args.runs, out, panels))
     return 0
 
@@ -335,13 +378,18 @@ def _simulate_seeds(args, scenario, out) -> int:
     import dataclasses
 
     from cosim.batch import run_batch
-    from cosim.results import write_run
+    from cosim.results import check_output_path, write_run
 
     if args.mode != "cs":
         raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
     if args.log_parameters:
         raise UsageError("--seeds does not log the FNN's parameters; run seeds one at a time for that")
     seeds = _parse_seeds(args.seeds)
+    from pathlib import Path
+
+    inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu]
+    for seed in seeds:
+        check_output_path(out.with_name(f"{out.stem}_seed{seed}{out.suffix}"), inputs)
     fmu_path = _resolve_fmu(args.fmu)
     results = run_batch([dataclasses.replace(scenario, seed=s) for s in seeds], args.controller, fmu_path)
     failed = 0
@@ -395,8 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
     simulate.add_argument("--mode", choices=("me", "cs"), default="cs",
                           help="cs: the FMU's doStep (default); me: the master integrates")
-    simulate.add_argument("--substeps", type=int, default=1, metavar="N", help="RK4 steps per sampling period (me)")
-    simulate.add_argument("--solver", choices=("rk4", "cvode"), default="rk4",
+    simulate.add_argument("--substeps", type=int, metavar="N", help="RK4 steps per sampling period (me; default 1)")
+    simulate.add_argument("--solver", choices=("rk4", "cvode"),
                           help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
     simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
     simulate.add_argument("--seeds", metavar="LIST",

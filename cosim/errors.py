@@ -25,11 +25,12 @@ class FMIStatusError(RuntimeError):
     exit_status = EXIT_RUNTIME
     LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
-    def __init__(self, function: str, status: int, t: float | None = None):
+    def __init__(self, function: str, status: int, t: float | None = None, fmu_message: str = ""):
         label = self.LABELS[status] if 0 <= status < len(self.LABELS) else f"unknown status {status}"
         where = f" at t = {t:.6g} s" if t is not None else ""
-        super().__init__(f"{function} returned fmi2{label}{where}")
-        self.function, self.status, self.time = function, status, t
+        said = f" (the FMU says: {fmu_message})" if fmu_message else ""
+        super().__init__(f"{function} returned fmi2{label}{where}{said}")
+        self.function, self.status, self.time, self.fmu_message = function, status, t, fmu_message
 
 
 class SimulationDiverged(RuntimeError):

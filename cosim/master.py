@@ -16,7 +16,7 @@ import numpy as np
 from controller import make_controller
 from fmu.variables import STATES
 
-from .errors import FMIStatusError, SimulationDiverged
+from .errors import ConfigurationError, FMIStatusError, SimulationDiverged
 from .noise import noise_samples, noise_std, signal_column
 from .plant_fmu import PlantFMU
 from .scenario import Scenario
@@ -82,6 +82,43 @@ def schedule_value(schedule, t: float, default: float) -> float:
     return value
 
 
+def reference_samples(schedule, h: float, n_steps: int) -> list[float]:
+    """`schedule_value` at every sampling instant k h, k = 0 ... n_steps, in one pass (not a search per step)."""
+    values, index, current = [], 0, schedule[0][1]
+    for k in range(n_steps + 1):
+        t = k * h
+        while index < len(schedule) and schedule[index][0] <= t + _EVENT_TOLERANCE:
+            current = schedule[index][1]
+            index += 1
+        values.append(current)
+    return values
+
+
+ROW_BYTES_PER_COLUMN = 32  # a float object and its slot in the row's tuple, in CPython [B]
+
+
+def check_memory(scenario: Scenario, columns: int) -> None:
+    """Refuse, before the run, a run whose rows would not fit in the memory this machine has available."""
+    need = (scenario.steps + 1) * (64 + ROW_BYTES_PER_COLUMN * columns)
+    available = _available_memory()
+    if available is not None and need > 0.8 * available:
+        raise ConfigurationError(f"{scenario.source}: [simulation] step: {scenario.steps + 1} rows of {columns} columns "
+                                 f"need about {need / 2**30:.1f} GiB, and this machine has {available / 2**30:.1f} GiB "
+                                 "available; allowed: fewer steps (a larger step or a shorter stop_time)")
+
+
+def _available_memory() -> int | None:
+    """MemAvailable from /proc/meminfo [B]; None where there is no such file."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        return None
+    return None
+
+
 def result_columns(scenario: Scenario) -> tuple[str, ...]:
     """The columns of a run of this scenario: COLUMNS, the states, the applied torque where torque noise is on
     (the FNN's parameters may follow)."""
@@ -136,6 +173,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     leading = result_columns(scenario)
     columns = leading + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())
     log_fnn = len(columns) > len(leading)
+    check_memory(scenario, len(columns))
     power = None
     if scenario.snr_db is not None and scenario.noise_snr_of == "signal":  # awgn 'measured': a noise-free run first
         power = signal_power(run(scenario.without_noise(), kind, fmu_path, mode, substeps=substeps, solver=solver,
@@ -152,11 +190,13 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     torque_noise_column = len(leading) > len(COLUMNS) + len(STATE_COLUMNS)
     rows = result.rows
     report_every = max(1, min(n_steps // 100, 100))  # progress and interrupts: every <= 100 steps
+    if (mode == "me" and substeps > 10) or solver == "cvode":  # slow steps: look for Ctrl-C after each one
+        report_every = 1
 
     start_values = dict(scenario.plant)
     start_values.update(scenario.initial)
     # The reference at every sampling instant, from the schedule once (not searched per step).
-    reference_at = [schedule_value(reference, k * h, reference[0][1]) for k in range(n_steps + 1)]
+    reference_at = reference_samples(reference, h, n_steps)
     step_controller = controller.step
     append = rows.append
     isfinite = math.isfinite

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import shutil
 import tempfile
 import zipfile
 from pathlib import Path
 
-from fmu.variables import INPUTS, OUTPUT_NAMES, PARAMETERS, STATES
+from fmu.variables import BY_NAME, INPUTS, OUTPUT_NAMES, PARAMETERS, STATES
 
-from .errors import FMIStatusError, FMUError
+from .errors import ConfigurationError, FMIStatusError, FMUError
 
-__all__ = ["PlantFMU", "REQUIRED_VARIABLES"]
+__all__ = ["PlantFMU", "REQUIRED_VARIABLES", "check_model_description", "probe_binary"]
 
 # What the master reads and writes; an FMU lacking any of them is not a SphericalRobot FMU.
 REQUIRED_VARIABLES = tuple(v.name for v in STATES + INPUTS + PARAMETERS) + OUTPUT_NAMES[:1]
@@ -75,10 +76,87 @@ def unpack_fmu(path: Path) -> str:
     return folder
 
 
-def check_fmu(path) -> tuple:
+def _verified(path: Path) -> bool:
+    """True for an FMU that `fmu.build_fmu` served from its cache after checking its hash in this process."""
+    from fmu.build import verified_fmus
+
+    try:
+        return str(Path(path).resolve()) in verified_fmus()
+    except OSError:
+        return False
+
+
+def check_fmu(path, mode: str = "cs", probe: bool = True) -> tuple:
     """(model_description, folder): the FMU checked as `PlantFMU` checks it, and unpacked once."""
     md = _read_model_description(Path(path))
-    return md, unpack_fmu(Path(path))
+    check_model_description(md, Path(path), mode)
+    folder = unpack_fmu(Path(path))
+    if probe:
+        try:
+            probe_binary(md, folder, Path(path))
+        except FMUError:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+    return md, folder
+
+
+def check_model_description(md, path: Path, mode: str) -> None:
+    """What the master needs of an FMU, checked before anything is loaded: FMI 2.0, the interface, the variables
+    with the value references and causalities of our table (fmu/variables.py)."""
+    if not str(md.fmiVersion).startswith("2."):
+        raise FMUError(f"{path}: is an FMI {md.fmiVersion} FMU; the master drives FMI 2.0 (build one with "
+                       "'spherebot build-fmu --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
+    names = {v.name: v for v in md.modelVariables}
+    missing = [n for n in REQUIRED_VARIABLES if n not in names]
+    if missing:
+        raise FMUError(f"{path}: not a SphericalRobot FMU (model '{md.modelName}' lacks the variables "
+                       f"{', '.join(missing)})")
+    wrong = [f"{n} has {names[n].valueReference}, the model's table {BY_NAME[n].vr}" for n in REQUIRED_VARIABLES
+             if names[n].valueReference != BY_NAME[n].vr]
+    wrong += [f"{n} is {names[n].causality}, the table says {BY_NAME[n].causality}" for n in REQUIRED_VARIABLES
+              if names[n].causality != BY_NAME[n].causality]
+    if wrong:
+        raise FMUError(f"{path}: its variables disagree with the model's table ({'; '.join(wrong[:3])}); it would give "
+                       "wrong results: rebuild it with 'spherebot build-fmu'")
+    interface = md.modelExchange if mode == "me" else md.coSimulation
+    if interface is None:
+        raise FMUError(f"{path}: has no {'Model Exchange' if mode == 'me' else 'Co-Simulation'} interface")
+
+
+_PROBE = """
+import ctypes, sys
+lib = ctypes.CDLL(sys.argv[1])
+lib.fmi2GetVersion.restype = ctypes.c_char_p
+lib.fmi2GetTypesPlatform.restype = ctypes.c_char_p
+print(lib.fmi2GetVersion().decode(), lib.fmi2GetTypesPlatform().decode())
+"""
+
+
+def probe_binary(md, folder: str, path: Path) -> None:
+    """Load the FMU's library in a child process first: a damaged binary (truncated, corrupt) that would kill
+    this process with SIGBUS or SIGSEGV kills only the child, and the run is refused with a message."""
+    import signal
+    import subprocess
+    import sys
+
+    from fmpy import platform, sharedLibraryExtension
+
+    interface = md.coSimulation or md.modelExchange
+    library = Path(folder) / "binaries" / platform / f"{interface.modelIdentifier}{sharedLibraryExtension}"
+    if not library.is_file():
+        raise FMUError(f"{path}: has no binary for this platform (binaries/{platform}/{library.name})")
+    try:
+        done = subprocess.run([sys.executable, "-S", "-c", _PROBE, str(library)], capture_output=True, text=True,
+                              timeout=60)
+    except subprocess.TimeoutExpired:
+        raise FMUError(f"{path}: its binary {library.name} hangs when loaded") from None
+    if done.returncode < 0:
+        name = signal.Signals(-done.returncode).name
+        raise FMUError(f"{path}: its binary binaries/{platform}/{library.name} crashes when loaded ({name}); the FMU "
+                       "is damaged: rebuild or replace it")
+    if done.returncode != 0 or not done.stdout.startswith("2.0"):
+        detail = (done.stderr.strip().splitlines() or ["no fmi2GetVersion"])[-1]
+        raise FMUError(f"{path}: its binary binaries/{platform}/{library.name} cannot be loaded ({detail})")
 
 
 def _read_model_description(path: Path):
@@ -90,6 +168,8 @@ def _read_model_description(path: Path):
         raise FMUError(f"{path}: is not a file")
     if not zipfile.is_zipfile(path):
         raise FMUError(f"{path}: not an FMU (not a zip archive)")
+    import zlib
+
     try:
         with zipfile.ZipFile(path) as archive:
             if "modelDescription.xml" not in archive.namelist():
@@ -97,8 +177,16 @@ def _read_model_description(path: Path):
             bad = archive.testzip()
             if bad is not None:
                 raise FMUError(f"{path}: corrupt archive (entry '{bad}' fails its CRC check)")
-    except zipfile.BadZipFile as exc:
-        raise FMUError(f"{path}: corrupt archive ({exc})") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError) as exc:
+        raise FMUError(f"{path}: corrupt archive ({type(exc).__name__}: {exc})") from None
+    import re
+
+    with zipfile.ZipFile(path) as archive:  # the version first: FMI 1.0 and 3.0 descriptions read differently
+        head = archive.open("modelDescription.xml").read(4096).decode("utf-8", "replace")
+    version = re.search(r'fmiVersion\s*=\s*"([^"]*)"', head)
+    if version and not version.group(1).startswith("2."):
+        raise FMUError(f"{path}: is an FMI {version.group(1)} FMU; the master drives FMI 2.0 (build one with "
+                       "'spherebot build-fmu --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
     try:
         return read_model_description(str(path), validate=False)
     except Exception as exc:  # FMPy raises assorted errors for unreadable XML
@@ -140,30 +228,29 @@ class PlantFMU:
         self.solver = solver
         self.relative_tolerance = relative_tolerance
         self._cvode = None
-        md = unpacked[0] if unpacked else _read_model_description(self.path)
-        names = {v.name for v in md.modelVariables}
-        missing = [n for n in REQUIRED_VARIABLES if n not in names]
-        if missing:
-            raise FMUError(f"{self.path}: not a SphericalRobot FMU (model '{md.modelName}' lacks the variables "
-                           f"{', '.join(missing)})")
+        self.messages = collections.deque(maxlen=20)  # the FMU's log, kept off stdout, quoted in errors
+        self._initialized = False
+        if unpacked:
+            md = unpacked[0]
+            check_model_description(md, self.path, mode)
+            self._unzipdir, self._owns_unzipdir = unpacked[1], False
+        else:
+            md, self._unzipdir = check_fmu(self.path, mode, probe=not _verified(self.path))
+            self._owns_unzipdir = True
         interface = md.modelExchange if mode == "me" else md.coSimulation
-        if interface is None:
-            raise FMUError(f"{self.path}: has no {'Model Exchange' if mode == 'me' else 'Co-Simulation'} interface")
         self.model_description = md
         self.guid = md.guid
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        if unpacked:
-            self._unzipdir, self._owns_unzipdir = unpacked[1], False
-        else:
-            self._unzipdir, self._owns_unzipdir = unpack_fmu(self.path), True
         cls = FMU2Model if mode == "me" else FMU2Slave
         try:
             self.fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, modelIdentifier=interface.modelIdentifier,
                            instanceName="plant")
-            self.fmu.instantiate()
+            self.fmu.instantiate(callbacks=self._callbacks())
         except Exception as exc:
+            said = f"; the FMU says: {self.messages[-1]}" if self.messages else ""
             self.close()
-            raise FMUError(f"{self.path}: cannot be instantiated ({exc}); is the GUID or the binary wrong?") from None
+            raise FMUError(f"{self.path}: cannot be instantiated ({exc}{said}); is the GUID or the binary "
+                           "wrong?") from None
         self._bind()
         self.time = 0.0
 
@@ -203,9 +290,35 @@ class PlantFMU:
         self._xt = (ctypes.c_double * len(STATES))()
         self._flags = (ctypes.c_int(), ctypes.c_int())
 
+    def _callbacks(self):
+        """FMPy's callback structure with a logger that keeps the FMU's messages (instead of printing them)."""
+        from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+        messages = self.messages
+
+        def log(component, instance, status, category, message):
+            messages.append(message.decode("utf-8", "replace") if message else "")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(log)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:  # FMPy's proxy formats the variadic message before our logger sees it
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(callbacks))
+        except Exception:
+            pass
+        self._keep_callbacks = callbacks  # the FMU holds pointers into it for its lifetime
+        return callbacks
+
+    def _last_message(self) -> str:
+        return self.messages[-1] if self.messages else ""
+
     def _check(self, name: str, status: int) -> None:
         if status != 0:
-            raise FMIStatusError(name, status, self.time)
+            raise FMIStatusError(name, status, self.time, self._last_message())
 
     def _fmpy(self, name: str, call, *args):
         """A setup call through FMPy, its exception turned into ours (FMPy ignores fmi2Warning)."""
@@ -214,7 +327,7 @@ class PlantFMU:
         try:
             return call(*args)
         except FMICallException as exc:
-            raise FMIStatusError(name, exc.status, self.time) from None
+            raise FMIStatusError(name, exc.status, self.time, self._last_message()) from None
 
     def initialize(self, values: dict[str, float], start_time: float = 0.0) -> None:
         """Set parameters and initial states, then initialize (ME ends in continuous-time mode)."""
@@ -222,11 +335,18 @@ class PlantFMU:
         if unknown:
             raise FMUError(f"{self.path}: has no variables {', '.join(unknown)}")
         self.time = start_time
-        self._fmpy("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
-        self._fmpy("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
-        if values:
-            self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[k] for k in values], [float(v) for v in values.values()])
-        self._fmpy("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        try:
+            self._fmpy("fmi2SetupExperiment", self.fmu.setupExperiment, None, start_time)
+            self._fmpy("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+            if values:
+                self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[k] for k in values],
+                           [float(v) for v in values.values()])
+            self._fmpy("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        except FMIStatusError as exc:  # the FMU refused the scenario's values: a configuration problem, say which
+            given = ", ".join(f"{k} = {v:g}" for k, v in values.items()) or "the defaults"
+            raise ConfigurationError(f"{self.path}: the FMU refused the scenario's [plant] and [initial] values at "
+                                     f"initialization ({given}): {exc}") from None
+        self._initialized = True
         if self.mode == "me":
             self._new_discrete_states()
             self._fmpy("fmi2EnterContinuousTimeMode", self.fmu.enterContinuousTimeMode)
@@ -295,15 +415,15 @@ class PlantFMU:
         one[0] = tau
         status = self._set_real(c, self._vr_tau, 1, one)
         if status:
-            raise FMIStatusError("fmi2SetReal", status, self.time)
+            raise FMIStatusError("fmi2SetReal", status, self.time, self._last_message())
         status = self._do_step(c, self.time, h, 1)
         if status:
-            raise FMIStatusError("fmi2DoStep", status, self.time)
+            raise FMIStatusError("fmi2DoStep", status, self.time, self._last_message())
         self.time += h
         x = self._states
         status = self._get_real(c, self._vr_states, 4, x)
         if status:
-            raise FMIStatusError("fmi2GetReal", status, self.time)
+            raise FMIStatusError("fmi2GetReal", status, self.time, self._last_message())
         return tuple(x)
 
     def advance(self, h: float) -> None:
@@ -313,11 +433,20 @@ class PlantFMU:
             self.time += h
             return
         if self._cvode is not None:
+            import sys
+
             self._cvode.reset(self.time)  # the held input (or zeta) may have jumped here
+            swallowed = []  # FMPy's CVode callbacks raise inside ctypes: keep their reports off stderr
+            hook, sys.unraisablehook = sys.unraisablehook, swallowed.append
             try:
                 self._cvode.step(self.time, self.time + h)
             except RuntimeError as exc:
-                raise FMIStatusError(f"CVode ({exc})", 3, self.time) from None
+                raise FMIStatusError(f"CVode ({exc})", 3, self.time, self._last_message()) from None
+            finally:
+                sys.unraisablehook = hook
+            if swallowed:
+                raise FMIStatusError(f"CVode (a callback failed: {swallowed[0].exc_value})", 3, self.time,
+                                     self._last_message())
             self.time += h
             self._check("fmi2SetTime", self._f["fmi2SetTime"](self._c, self.time))
             enter, terminate = self._flags
@@ -358,10 +487,11 @@ class PlantFMU:
     def close(self) -> None:
         fmu = getattr(self, "fmu", None)
         if fmu is not None:
-            try:
-                fmu.terminate()
-            except Exception:
-                pass  # terminating after a failed call may itself fail; freeing still must happen
+            if getattr(self, "_initialized", False):  # fmi2Terminate is not allowed before initialization
+                try:
+                    fmu.terminate()
+                except Exception:
+                    pass  # terminating after a failed call may itself fail; freeing still must happen
             try:
                 fmu.freeInstance()
             except Exception:

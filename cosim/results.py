@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import platform
+import stat
 import tempfile
 from pathlib import Path
 
@@ -14,14 +15,53 @@ from .errors import ConfigurationError
 __all__ = ["check_output_path", "atomic_write", "write_csv", "write_run", "sidecar_path", "file_sha256"]
 
 
-def check_output_path(path) -> Path:
-    """Fail before any work if `path` cannot be written: its directory must exist and be writable."""
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_output_path(path, inputs=(), sidecar: bool = True) -> Path:
+    """Fail before any work if `path` cannot be written, or writing it would destroy something.
+
+    Its directory must exist and be writable; it must not be one of `inputs` (the scenario, the FMU,
+    a run being read), nor lie in the FMU cache; an existing `path` must be a regular file; with
+    `sidecar`, the sidecar beside it must be another name (not FILE.json itself) and not a directory.
+    """
+    from fmu.build import cache_directory
+
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise ConfigurationError(f"{path}: is a directory; allowed: a file path such as {path / 'run.csv'}")
+    if path.exists() and not path.is_file():
+        raise ConfigurationError(f"{path}: exists and is not a regular file (a device, pipe or socket); allowed: "
+                                 "a new file or a regular file to replace")
     if not directory.is_dir():
         raise ConfigurationError(f"{path}: directory {directory} does not exist")
+    resolved = path.resolve()
+    for given in inputs:
+        if given is not None and (_same(path, Path(given)) or resolved == Path(given).resolve()):
+            raise ConfigurationError(f"{path}: is an input of this command ({given}); writing the result there would "
+                                     "destroy it; allowed: another file name")
+    cache = cache_directory().resolve()
+    if resolved == cache or cache in resolved.parents:
+        raise ConfigurationError(f"{path}: lies in the FMU cache {cache}; allowed: a file outside it")
+    if sidecar:
+        side = sidecar_path(path)
+        if side.resolve() == resolved:
+            raise ConfigurationError(f"{path}: ends in .json, so its own sidecar would replace it; allowed: a name such "
+                                     "as run.csv (the sidecar is run.json)")
+        if side.is_dir():
+            raise ConfigurationError(f"{side}: is a directory where the run's sidecar goes; allowed: move it, or "
+                                     "another --out")
+        if side.exists() and not side.is_file():
+            raise ConfigurationError(f"{side}: exists and is not a regular file; the run's sidecar goes there")
+        for given in inputs:
+            if given is not None and (_same(side, Path(given)) or side.resolve() == Path(given).resolve()):
+                raise ConfigurationError(f"{path}: its sidecar {side} is an input of this command; allowed: another "
+                                         "file name")
     try:  # a real probe: access() says yes to root even on read-only file systems
         fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=directory)
         os.close(fd)
@@ -31,16 +71,32 @@ def check_output_path(path) -> Path:
     return path
 
 
-def atomic_write(path, data: bytes) -> None:
-    """Write to a temporary file beside `path`, then rename over it: readers never see half a file."""
+def _new_file_mode(path: Path) -> int:
+    """The mode a written file gets: the old file's, or what the umask leaves of rw-rw-rw-."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
+def atomic_write(path, data) -> None:
+    """Write to a temporary file beside `path`, then rename over it: readers never see half a file.
+
+    `data` is bytes, or an iterable of bytes chunks (written as they come, so a large result is never
+    held whole in memory). The file keeps the replaced file's permissions, or gets the umask's.
+    """
     path = Path(path)
+    mode = _new_file_mode(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            for chunk in ([data] if isinstance(data, (bytes, bytearray)) else data):
+                f.write(chunk)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -57,8 +113,21 @@ def csv_bytes(columns, rows) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+def _csv_chunks(columns, rows, lines_per_chunk: int = 10_000):
+    yield (",".join(columns) + "\n").encode()
+    batch = []
+    for row in rows:
+        batch.append(",".join(map(repr, row)))
+        if len(batch) == lines_per_chunk:
+            yield ("\n".join(batch) + "\n").encode()
+            batch = []
+    if batch:
+        yield ("\n".join(batch) + "\n").encode()
+
+
 def write_csv(path, columns, rows) -> None:
-    atomic_write(path, csv_bytes(columns, rows))
+    """The rows as CSV (the same bytes as `csv_bytes`), streamed to disk in chunks."""
+    atomic_write(path, _csv_chunks(columns, rows))
 
 
 def sidecar_path(csv_path) -> Path:
@@ -121,4 +190,18 @@ def sidecar(result, fmu_path) -> dict:
 def write_run(csv_path, result, fmu_path) -> None:
     """The run's CSV and its sidecar; each replaced atomically."""
     write_csv(csv_path, result.columns, result.rows)
-    atomic_write(sidecar_path(csv_path), (json.dumps(sidecar(result, fmu_path), indent=2) + "\n").encode())
+    atomic_write(sidecar_path(csv_path), (json.dumps(_strict(sidecar(result, fmu_path)), indent=2, allow_nan=False)
+                                           + "\n").encode())
+
+
+def _strict(value):
+    """Strict JSON: a non-finite float becomes the string 'inf', '-inf' or 'nan' (JSON has no such numbers)."""
+    import math
+
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value

@@ -25,6 +25,8 @@ from pathlib import Path
 from controller import ControllerConfig, ControllerConfigError
 from plant_model import PARAMETER_NAMES, ParameterError, RobotParameters
 
+from fmu.variables import PARAMETERS as _FMU_PARAMETERS
+
 from .errors import ConfigurationError
 from .noise import NOISE_WHERE, SNR_OF
 
@@ -202,11 +204,21 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
         raise r.fail("[simulation] step", f"{step!r} is longer than stop_time {stop_time!r}; allowed: <= stop_time")
     if stop_time / step > 1e8:
         raise r.fail("[simulation] step", f"{step!r} gives more than 1e8 steps; allowed: stop_time/step <= 1e8")
+    if abs(stop_time / step - round(stop_time / step)) > 1e-9 * max(1.0, stop_time / step):
+        raise r.fail("[simulation] stop_time", f"{stop_time!r} is not a whole number of steps of {step!r}; allowed: "
+                                               "a multiple of step (the run ends on its last sampling instant)")
 
     plant = {}
     for key, value in data.get("plant", {}).items():
         rule = {"solver_step": "a number > 0", "solver_tolerance": "a number >= 0"}.get(key, "a finite number")
         plant[key] = r.real("plant", key, value, rule)
+        _check_upper(r, "plant", key, plant[key], PLANT_LIMITS.get(key))
+    solver_step = plant.get("solver_step", _FMU_DEFAULTS["solver_step"])
+    if not step / MAX_SUBSTEPS <= solver_step:
+        raise r.fail("[plant] solver_step" if "solver_step" in plant else "[simulation] step",
+                     f"step {step!r} with solver_step {solver_step!r} needs more than {MAX_SUBSTEPS} solver steps in one "
+                     f"sampling period; allowed: solver_step >= step / {MAX_SUBSTEPS} (so each FMU step stays short "
+                     "enough for Ctrl-C to stop it)")
     try:
         RobotParameters(**{k: v for k, v in plant.items() if k in PARAMETER_NAMES})
     except ParameterError as exc:
@@ -214,6 +226,8 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
         raise r.fail(f"[plant] {key}", str(exc).split(": ", 1)[1]) from None
 
     initial = {k: r.real("initial", k, v) for k, v in data.get("initial", {}).items()}
+    for key, value in initial.items():
+        _check_upper(r, "initial", key, abs(value), INITIAL_LIMITS[key], absolute=True)
     reference = r.steps("reference", data["reference"]["steps"], stop_time, "a finite number", first_at_zero=True)
     damping = ()
     if "steps" in data.get("damping", {}):
@@ -221,6 +235,8 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
 
     noise = data.get("noise", {})
     snr_db = r.real("noise", "snr_db", noise["snr_db"], "a number > 0") if "snr_db" in noise else None
+    if snr_db is not None:
+        _check_upper(r, "noise", "snr_db", snr_db, (MAX_SNR_DB, "dB"))
     seed = noise.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise r.fail("[noise] seed", f"{seed!r} is not allowed; allowed: an integer >= 0")
@@ -238,6 +254,24 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
     return Scenario(name=name, source=source, stop_time=stop_time, step=step, reference=reference, plant=plant,
                     initial=initial, damping=damping, snr_db=snr_db, seed=seed, controller=controller,
                     noise_where=where, noise_snr_of=snr_of, noise_hold=hold)
+
+
+_FMU_DEFAULTS = {v.name: v.start for v in _FMU_PARAMETERS}
+MAX_SUBSTEPS = 10_000  # solver sub-steps in one sampling period: bounds one FMU call's work, so signals reach it
+MAX_SNR_DB = 300.0  # beyond, sigma underflows to nothing (and 10**(snr/10) overflows near 3080 dB)
+# Upper limits under which the run works or diverges cleanly (SI units): far beyond any robot of this kind.
+PLANT_LIMITS = {"M_s": (1e6, "kg"), "m_p": (1e6, "kg"), "R": (1e3, "m"), "l": (1e3, "m"), "g": (1e3, "m/s^2"),
+                "I_s": (1e6, "kg.m^2"), "I_p": (1e6, "kg.m^2"), "zeta": (1e6, "N.m.s/rad"),
+                "solver_step": (1.0, "s"), "solver_tolerance": (1.0, "")}
+INITIAL_LIMITS = {"theta": (1e6, "rad"), "alpha": (1e6, "rad"), "theta_dot": (1e3, "rad/s"),
+                  "alpha_dot": (1e3, "rad/s")}
+
+
+def _check_upper(r: _Reader, section: str, key: str, value: float, limit, absolute: bool = False) -> None:
+    if limit is not None and value > limit[0]:
+        shown = f"|{key}| " if absolute else ""
+        raise r.fail(f"[{section}] {key}", f"{shown}{value!r} is out of range; allowed: {'|value| ' if absolute else ''}"
+                                           f"<= {limit[0]:g} {limit[1]}".rstrip())
 
 
 def _noise_reading(r: _Reader, noise: dict, snr_db, step: float, stop_time: float):
@@ -275,7 +309,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ConfigurationError(f"unknown scenario '{name_or_path}'{_suggest(name_or_path, BUILT_IN_SCENARIOS)}; "
                                  f"allowed: {', '.join(BUILT_IN_SCENARIOS)} or a path to a .toml file")
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark, as some editors write, is not an error
     except FileNotFoundError:
         raise ConfigurationError(f"{path}: no such scenario file") from None
     except IsADirectoryError:

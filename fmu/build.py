@@ -322,6 +322,41 @@ def parse_platforms(text: str) -> tuple[str, ...]:
     return tuple(p for p in PLATFORMS if p in names or p == "linux64")
 
 
+_VERIFIED: set[str] = set()  # cached FMUs whose hash this process has checked
+
+
+def verified_fmus() -> frozenset[str]:
+    """Resolved paths of the cached FMUs this process served after checking them against their seal."""
+    return frozenset(_VERIFIED)
+
+
+def _seal_path(fmu: Path) -> Path:
+    return fmu.with_name(fmu.name + ".sha256")
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _seal(fmu: Path) -> None:
+    """Record the freshly built FMU's SHA-256 beside it (atomically)."""
+    partial = _seal_path(fmu).with_name(_seal_path(fmu).name + f".{os.getpid()}.partial")
+    partial.write_text(_file_digest(fmu) + "\n")
+    os.replace(partial, _seal_path(fmu))
+
+
+def _intact(fmu: Path) -> bool:
+    """The cached FMU exists and still has the hash recorded when it was built (about 1 ms)."""
+    try:
+        return fmu.is_file() and _seal_path(fmu).read_text().strip() == _file_digest(fmu)
+    except OSError:
+        return False
+
+
 def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False,
               platforms: tuple[str, ...] = ("linux64",), fmi_version: int = 2) -> Path:
     """Return the path of a current SphericalRobot.fmu, building it only when its sources changed.
@@ -351,9 +386,11 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
     import shutil
 
     try:
-        if rebuild or not cached.is_file():
+        if rebuild or not _intact(cached):  # a damaged or altered cache entry is built again, not served
             cached.parent.mkdir(parents=True, exist_ok=True)
             _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key, tuple(platforms), STANDARDS[fmi_version])
+            _seal(cached)
+        _VERIFIED.add(str(cached.resolve()))
         if out_dir is None:
             return cached
         out = Path(out_dir)

@@ -93,6 +93,27 @@ def bad_fmus(workdir, fmu_path):
         entries = {"modelDescription.xml": zipfile.ZipFile(fmu_path).read("modelDescription.xml"), **extra}
         return zip_with(d / name, entries, modes)
 
+    def rewritten(name, change):  # a copy of the good FMU with one entry changed
+        with zipfile.ZipFile(fmu_path) as src, zipfile.ZipFile(d / name, "w", zipfile.ZIP_DEFLATED) as dst:
+            for info in src.infolist():
+                dst.writestr(info.filename, change(info.filename, src.read(info)))
+
+    so = "binaries/linux64/SphericalRobot.so"
+    rewritten("damaged-binary.fmu", lambda n, c: c[:4096] if n == so else c)  # truncated: SIGBUS on load
+    rewritten("swapped-vrs.fmu", lambda n, c: c.replace(b'name="theta" valueReference="0"',
+                                                         b'name="theta" valueReference="1"').replace(
+        b'name="alpha" valueReference="1"', b'name="alpha" valueReference="0"') if n == "modelDescription.xml" else c)
+    from fmu import build_fmu
+
+    (d / "fmi3.fmu").write_bytes(Path(build_fmu(fmi_version=3)).read_bytes())
+    # a compressed entry whose deflate stream is broken (its CRC field left as it was)
+    good = Path(fmu_path).read_bytes()
+    with zipfile.ZipFile(fmu_path) as src:
+        info = src.getinfo(so)
+    start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    broken = bytearray(good)
+    broken[start + 100:start + 140] = b"\xff" * 40
+    (d / "corrupt-entry.fmu").write_bytes(bytes(broken))
     with_model("slip.fmu", {"../escaped.txt": b"x"})
     with_model("absolute.fmu", {"/tmp/spherebot-absolute.txt": b"x"})
     with_model("link.fmu", {"binaries/linux64/link": b"/etc/passwd"}, modes={"binaries/linux64/link": 0o120777})
@@ -181,6 +202,12 @@ FMU_CASES = [
     ("absolute.fmu", 2, r"absolute\.fmu: refused: entry '/tmp/spherebot-absolute\.txt' has an absolute path"),
     ("link.fmu", 2, r"link\.fmu: refused: entry 'binaries/linux64/link' is a symbolic link"),
     ("bomb.fmu", 2, r"bomb\.fmu: refused: unpacks to \d+ bytes \(allowed: at most 268435456\)"),
+    ("damaged-binary.fmu", 2, r"damaged-binary\.fmu: its binary binaries/linux64/SphericalRobot\.so (crashes when "
+                              r"loaded \(SIG[A-Z]+\)|cannot be loaded)"),
+    ("swapped-vrs.fmu", 2, r"swapped-vrs\.fmu: its variables disagree with the model's table \(theta has 1, the "
+                           r"model's table 0"),
+    ("fmi3.fmu", 2, r"fmi3\.fmu: is an FMI 3\.0 FMU; the master drives FMI 2\.0"),
+    ("corrupt-entry.fmu", 2, r"corrupt-entry\.fmu: corrupt archive"),
 ]
 
 
@@ -234,3 +261,170 @@ def test_debug_shows_the_traceback(workdir, fmu_path):
     done = spherebot(["--debug", "simulate", "--scenario", str(workdir / "absent.toml"), "--controller", "pid",
                       "--out", str(workdir / "d.csv"), "--fmu", str(fmu_path)])
     assert done.returncode != 0 and "Traceback" in done.stderr
+
+
+def test_validate_says_what_simulate_would_refuse(bad_fmus):
+    done = spherebot(["validate", str(bad_fmus / "swapped-vrs.fmu")])
+    assert done.returncode == 1 and "disagree with the model's table" in done.stderr
+    done = spherebot(["validate", str(bad_fmus / "damaged-binary.fmu")])
+    assert done.returncode == 1 and "its binary" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_damaged_cache_entry_is_rebuilt_not_served(tmp_path, fmu_path):
+    """The cache checks what it serves: a cached FMU whose binary was damaged is built again."""
+    import shutil
+
+    env = dict(os.environ, SPHEREBOT_CACHE_DIR=str(tmp_path / "cache"))
+    shutil.copytree(Path(fmu_path).parent.parent, tmp_path / "cache", dirs_exist_ok=True)
+    cached = next(p for p in (tmp_path / "cache").glob("SphericalRobot-*/SphericalRobot.fmu")
+                  if re.fullmatch(r"SphericalRobot-[0-9a-f]{20}", p.parent.name))  # the default build
+    cached.write_bytes(cached.read_bytes()[:5000])  # damaged in place
+    out = tmp_path / "r.csv"
+    done = subprocess.run([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", "nominal", "--controller", "pid",
+                           "--out", str(out)], capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert zipfile.is_zipfile(cached) and out.is_file()
+
+
+@pytest.mark.parametrize("case", ["scenario", "fmu", "json", "device", "sidecar-dir", "cache"])
+def test_outputs_never_destroy_inputs(workdir, fmu_path, case):
+    """--out equal to an input, its own sidecar, a special file or a cache entry is refused before the run."""
+    folder = workdir / f"out-{case}"
+    folder.mkdir(exist_ok=True)
+    scenario_file = folder / "s.toml"
+    scenario_file.write_text(GOOD)
+    fmu_copy = folder / "p.fmu"
+    fmu_copy.write_bytes(Path(fmu_path).read_bytes())
+    out, pattern = {
+        "scenario": (scenario_file, r"is an input of this command"),
+        "fmu": (fmu_copy, r"is an input of this command"),
+        "json": (folder / "r.json", r"ends in \.json, so its own sidecar would replace it"),
+        "device": (Path("/dev/null"), r"exists and is not a regular file"),
+        "sidecar-dir": (folder / "r.csv", r"r\.json: is a directory where the run's sidecar goes"),
+        "cache": (Path(fmu_path).parent / "r.csv", r"lies in the FMU cache"),
+    }[case]
+    if case == "sidecar-dir":
+        (folder / "r.json").mkdir(exist_ok=True)
+    before = {p: p.read_bytes() for p in (scenario_file, fmu_copy)}
+    done = spherebot(["simulate", "--scenario", str(scenario_file), "--controller", "pid", "--out", str(out),
+                      "--fmu", str(fmu_copy)])
+    assert_clean_failure(done, 2, pattern)
+    assert {p: p.read_bytes() for p in before} == before
+    if case == "cache":
+        assert not out.exists()
+
+
+def test_results_keep_the_users_permissions(workdir, fmu_path):
+    """A new result gets what the umask allows; a replaced one keeps its mode."""
+    out = workdir / "perm.csv"
+    done = subprocess.run(["sh", "-c", f"umask 077 && {sys.executable} -m cosim.cli simulate --scenario nominal "
+                                       f"--controller pid --out {out} --fmu {fmu_path}"], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (out.stat().st_mode & 0o777) == 0o600 and (out.with_suffix(".json").stat().st_mode & 0o777) == 0o600
+    out.chmod(0o640)
+    done = spherebot(["simulate", "--scenario", "nominal", "--controller", "pid", "--out", str(out), "--fmu",
+                      str(fmu_path)])
+    assert done.returncode == 0 and (out.stat().st_mode & 0o777) == 0o640
+
+
+VALIDATION_GAPS = [
+    ("off-grid-stop", GOOD.replace("stop_time = 0.05", "stop_time = 0.0505"),
+     r"\[simulation\] stop_time: 0.0505 is not a whole number of steps of 0.001"),
+    ("huge-snr", GOOD + "[noise]\nsnr_db = 5000.0\n", r"\[noise\] snr_db: 5000.0 is out of range; allowed: <= 300 dB"),
+    ("huge-gain", GOOD + "[controller]\nk_p = 1e300\n", r"\[controller\] k_p: 1e\+300 is out of range; allowed: > 0 and <= 1e\+06"),
+    ("huge-speed", GOOD + "[initial]\ntheta_dot = -1e9\n", r"\[initial\] theta_dot: \|theta_dot\| 1000000000.0 is out of range"),
+    ("huge-mass", GOOD + "[plant]\nM_s = 1e200\n", r"\[plant\] M_s: 1e\+200 is out of range; allowed: <= 1e\+06 kg"),
+    ("tiny-solver-step", GOOD + "[plant]\nsolver_step = 1e-9\n", r"\[plant\] solver_step: step 0.001 with solver_step 1e-09"),
+]
+
+
+@pytest.mark.parametrize("name, text, pattern", [c for c in VALIDATION_GAPS if c[1]], ids=[c[0] for c in VALIDATION_GAPS
+                                                                                          if c[1]])
+def test_values_that_would_overflow_are_refused_before_the_run(workdir, fmu_path, name, text, pattern):
+    path = scenario(workdir, f"{name}.toml", text)
+    out = workdir / f"{name}.csv"
+    done = spherebot(["simulate", "--scenario", path, "--controller", "pid-fnn", "--out", str(out), "--fmu",
+                      str(fmu_path)])
+    assert_clean_failure(done, 2, pattern)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["simulate", "--scenario", "nominal", "--controller", "pid", "--substeps", "0", "--mode", "me"],
+     r"--substeps: 0 is out of range; allowed: an integer from 1 to 10000"),
+    (["simulate", "--scenario", "nominal", "--controller", "pid", "--substeps", "-3", "--mode", "me"],
+     r"--substeps: -3 is out of range"),
+    (["simulate", "--scenario", "nominal", "--controller", "pid", "--substeps", "4"],
+     r"--substeps: means nothing with --mode cs"),
+    (["simulate", "--scenario", "nominal", "--controller", "pid", "--solver", "cvode"],
+     r"--solver: means nothing with --mode cs"),
+    (["simulate", "--scenario", "nominal", "--controller", "pid", "--log-parameters"],
+     r"--log-parameters: pid has no FNN"),
+    (["derive", "--check", "--points", "0"], r"--points: 0 is out of range"),
+    (["bench", "--repeats", "0"], r"--repeats: 0 is out of range"),
+    (["sweep", "study.toml", "--workers", "-1"], r"--workers: -1 is out of range"),
+])
+def test_options_out_of_range_or_meaningless(workdir, fmu_path, args, pattern):
+    out = workdir / "opt.csv"
+    if args[0] == "simulate":
+        args = args + ["--out", str(out), "--fmu", str(fmu_path)]
+    done = spherebot(args, cwd=workdir)
+    assert_clean_failure(done, 2, pattern)
+    assert not out.exists()
+
+
+STUDY_HEAD = '[study]\nscenario = "nominal"\ncontroller = "pid"\n'
+
+
+@pytest.mark.parametrize("text, pattern", [
+    (STUDY_HEAD + '[random]\ndraws = 0\n"plant.I_p" = { uniform = [0.005, 0.02] }\n',
+     r"\[random\] draws: 0 is not allowed; allowed: an integer from 1"),
+    (STUDY_HEAD + '[grid]\n"plant.zeta" = [0.2, 0.5, 0.2]\n', r"\[grid\] plant.zeta: 0.2 is listed twice"),
+    (STUDY_HEAD + '[grid]\n"plant.zeta" = [0.2]\n[random]\n"plant.zeta" = { uniform = [0.1, 0.3] }\n',
+     r"\[random\] plant.zeta: is also in \[grid\]"),
+    (STUDY_HEAD + '[random]\ndraws = 4\n', r"\[random\] draws: given without any field to draw"),
+    ('grid = 3\n', r"\[grid\]: 3 is not a table"),
+    ('[study]\nscenario = 3\n', r"\[study\] scenario: 3 is not a string"),
+])
+def test_study_files_of_the_wrong_shape(workdir, text, pattern):
+    path = workdir / "shape.toml"
+    path.write_text(text)
+    done = spherebot(["sweep", str(path), "--out", str(workdir / "shape-out")])
+    assert_clean_failure(done, 2, pattern)
+    assert not (workdir / "shape-out").exists()
+
+
+def test_an_unreachable_scheduler_is_one_line(workdir, fmu_path):
+    path = workdir / "reach.toml"
+    path.write_text(STUDY_HEAD + '[grid]\n"plant.zeta" = [0.2, 0.5]\n')
+    done = spherebot(["sweep", str(path), "--out", str(workdir / "reach-out"), "--scheduler", "tcp://127.0.0.1:9",
+                      "--fmu", str(fmu_path)])
+    assert_clean_failure(done, 2, r"--scheduler: cannot reach tcp://127.0.0.1:9 within 10 s")
+
+
+def test_the_fmus_log_stays_off_stdout_and_the_sidecar_is_strict_json(workdir, fmu_path):
+    import json
+
+    path = scenario(workdir, "refused.toml", GOOD + "[initial]\ntheta_dot = 999.0\n")
+    out = workdir / "strict.csv"
+    done = spherebot(["simulate", "--scenario", path, "--controller", "pid-fnn", "--out", str(out), "--fmu",
+                      str(fmu_path)])
+    assert "fmi2" not in done.stdout and "[ERROR]" not in done.stdout  # nothing of the FMU's log on stdout
+    if out.exists():
+        json.loads(out.with_suffix(".json").read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
+
+
+def test_reference_samples_equal_the_schedule_everywhere():
+    import random
+
+    from cosim.master import reference_samples, schedule_value
+
+    rng = random.Random(5)
+    for _ in range(50):
+        times = sorted({0.0, *(round(rng.uniform(0, 2), rng.choice([2, 3, 6])) for _ in range(rng.randint(0, 8)))})
+        schedule = [(t, rng.uniform(-2, 2)) for t in times]
+        h = rng.choice([0.001, 0.01, 0.003])
+        n = int(2 / h)
+        assert reference_samples(schedule, h, n) == [schedule_value(schedule, k * h, schedule[0][1])
+                                                     for k in range(n + 1)]

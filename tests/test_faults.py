@@ -43,14 +43,27 @@ def test_signals_write_the_rows_so_far_atomically(fmu_path, tmp_path, signum, st
 
 
 def test_a_failing_fmi_call_is_named_and_the_rows_kept(fmu_path, tmp_path, capsys):
+    import dataclasses
+
+    from cosim.master import run
+    from cosim.results import write_run
+    from cosim.scenario import parse_scenario
+
     path = tmp_path / "fail.toml"
-    # The FMU refuses a doStep that would need more than 1e6 internal steps.
+    # The FMU refuses a doStep that would need more than 1e6 internal steps; the scenario check refuses such a
+    # solver_step before any run (exit 2), so the master meets it only through the API, as here.
     path.write_text(LONG.replace("stop_time = 400.0", "stop_time = 1.0") + "[plant]\nsolver_step = 1e-10\n")
     out = tmp_path / "fail.csv"
     assert main(["simulate", "--scenario", str(path), "--controller", "pid", "--out", str(out),
-                 "--fmu", str(fmu_path)]) == 1
-    err = capsys.readouterr().err
-    assert "fmi2DoStep returned fmi2Error at t = 0 s" in err
+                 "--fmu", str(fmu_path)]) == 2
+    assert "solver_step" in capsys.readouterr().err and not out.exists()
+    import tomllib
+
+    good = parse_scenario(tomllib.loads(LONG.replace("stop_time = 400.0", "stop_time = 1.0")), "fail", str(path))
+    result = run(dataclasses.replace(good, plant={"solver_step": 1e-10}), "pid", fmu_path, "cs")
+    assert result.failed and not result.complete
+    assert result.message.startswith("fmi2DoStep returned fmi2Error at t = 0 s (the FMU says:")
+    write_run(out, result, fmu_path)
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["failed"] and not meta["complete"] and "fmi2DoStep" in meta["message"]
     assert len(pd.read_csv(out)) == 1
@@ -65,3 +78,55 @@ def test_model_exchange_and_co_simulation_write_the_same_bytes(fmu_path, tmp_pat
         assert main(["simulate", "--scenario", scenario, "--controller", "pid-fnn", "--mode", mode,
                      "--out", str(outs[mode]), "--fmu", str(fmu_path)]) == 0
     assert outs["me"].read_bytes() == outs["cs"].read_bytes()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_reproduce_stops_on_a_signal_with_the_interrupted_runs_rows(fmu_path, tmp_path, signum):
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "results"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "reproduce", "--out", str(out), "--fmu", str(fmu_path)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (out / "nominal_pd.json").exists():
+        time.sleep(0.05)
+    time.sleep(0.15)  # into the second run
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    sidecars = [json.loads(p.read_text()) for p in out.glob("*.json")]
+    assert sidecars and all(s["complete"] or s["interrupted"] for s in sidecars)
+    assert not (out / "report.md").exists()  # no report from half the runs
+    assert not list(out.glob("*.partial")) and not list(out.glob(".*.partial"))
+
+
+def test_a_failing_sweep_case_is_recorded_and_the_rest_finish(fmu_path, tmp_path, monkeypatch):
+    """The sweep's own handling of a case whose run raises (the run is made to raise for one case)."""
+    from cosim.apps import sweep
+    from cosim import master
+
+    (tmp_path / "short.toml").write_text("[simulation]\nstop_time = 0.01\nstep = 0.001\n[reference]\n"
+                                         "steps = [[0.0, 1.0]]\n")
+    (tmp_path / "study.toml").write_text('[study]\nscenario = "short.toml"\ncontroller = "pid"\nmode = "me"\n'
+                                         '[grid]\n"plant.zeta" = [0.2, 0.3, 0.4]\n')
+    study = sweep.load_study(tmp_path / "study.toml")
+    real_run = master.run
+
+    def run_or_fail(scenario, *args, **kwargs):
+        if scenario.plant.get("zeta") == 0.3:
+            raise RuntimeError("a defect in this case")
+        return real_run(scenario, *args, **kwargs)
+
+    monkeypatch.setattr(master, "run", run_or_fail)
+    (tmp_path / "out" / "cases").mkdir(parents=True)
+    fmu_bytes = open(fmu_path, "rb").read()
+    rows = [sweep.run_case(study, c, fmu_bytes, str(tmp_path / "out"), False) for c in study.cases]
+    assert [bool(r.get("failed")) for r in rows] == [False, True, False]
+    assert rows[1]["error"] == "RuntimeError: a defect in this case"
+    stored = json.loads((tmp_path / "out" / "cases" / f"{rows[1]['case']}.json").read_text())
+    assert stored["failed"] and stored["error"] == rows[1]["error"]
+    (tmp_path / "out" / "cases" / "foreign.json").write_text("not json at all")  # a foreign file: ignored, not fatal
+    assert not sweep._readable_case(tmp_path / "out" / "cases" / "foreign.json")

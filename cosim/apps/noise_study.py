@@ -95,13 +95,20 @@ def _run_all(jobs, kind, fmu_path, progress, workers):
                 progress(done, len(jobs))
         return out
     # spawn: a clean interpreter per worker, no inherited FMU instances or signal handlers
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
         futures = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
         for future in as_completed(futures):
             out.update(future.result())
             done += futures[future]
             if progress:
                 progress(done, len(jobs))
+    except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        raise
+    pool.shutdown()
     return out
 
 

@@ -148,14 +148,16 @@ def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS)
             "reading": PROFILES[profile][1].split(":")[0] if profile == "paper" else f"profile {profile}"}
 
 
-def _runs(out, fmu_path, mode, profile, progress):
+def _runs(out, fmu_path, mode, profile, progress, stop_requested):
     """The eight runs (CSV + sidecar each) and metrics.csv."""
     results, metrics, takeover = {}, {}, {}
     for scenario_name, kind in PAPER_RUNS:
         progress.start(f"{scenario_name} {kind}")
         scenario = _profiled(load_scenario(scenario_name), profile)
-        result = run(scenario, kind, fmu_path, mode, progress=progress)
+        result = run(scenario, kind, fmu_path, mode, progress=progress, stop_requested=stop_requested)
         write_run(out / f"{scenario_name}_{kind}.csv", result, fmu_path)
+        if result.interrupted:  # its rows so far are written, marked interrupted in the sidecar
+            raise KeyboardInterrupt
         if not result.complete:
             raise RunFailed(f"{scenario_name} with {kind}: {result.message} (its rows are in "
                             f"{out / f'{scenario_name}_{kind}.csv'})")
@@ -172,7 +174,8 @@ def _runs(out, fmu_path, mode, profile, progress):
 
 
 def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: str = "paper",
-              noise_study: bool = False, noise_seeds: int = NOISE_SEEDS, workers=None) -> dict:
+              noise_study: bool = False, noise_seeds: int = NOISE_SEEDS, workers=None,
+              stop_requested=lambda: False) -> dict:
     """Run the paper's eight runs into out_dir; write metrics.csv, figures and report.md.
 
     The noise claim is judged over `noise_seeds` seeds; `profile` picks a reading of the set-up
@@ -193,14 +196,22 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
         seeds = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
     try:
-        results, metrics, takeover = _runs(out, fmu_path, mode, profile, progress)
+        results, metrics, takeover = _runs(out, fmu_path, mode, profile, progress, stop_requested)
         if pool is not None:
             ours = pool.submit(draw_our_figures, out, results)
         print("figures: the paper's Figs. 5-13 and ours", file=stream, flush=True)
         paper_figures = draw_paper_figures(out, results, metrics)
-        figures = ours.result() if ours is not None else draw_our_figures(out, results)
-        print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream, flush=True)
-        noise = seeds.result() if seeds is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
+        try:
+            figures = ours.result() if ours is not None else draw_our_figures(out, results)
+            print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream,
+                  flush=True)
+            noise = seeds.result() if seeds is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
+        except Exception:
+            if stop_requested():  # the signal reached the worker too
+                raise KeyboardInterrupt from None
+            raise
+        if stop_requested():
+            raise KeyboardInterrupt
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)

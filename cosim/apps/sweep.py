@@ -105,13 +105,25 @@ def expand_cases(path, grid: dict, randoms: dict) -> list[dict]:
         _field(path, name)
         if not isinstance(values, list) or not values:
             raise _fail(path, f"[grid] {name}", f"{values!r} is not a non-empty list of values")
+        seen = set()
+        for v in values:
+            marker = json.dumps(v, sort_keys=True)
+            if marker in seen:
+                raise _fail(path, f"[grid] {name}", f"{v!r} is listed twice; allowed: distinct values")
+            seen.add(marker)
         axes.append([(name, v) for v in values])
     grid_cases = [dict(combination) for combination in itertools.product(*axes)] if axes else [{}]
+    if not isinstance(randoms, dict):
+        raise _fail(path, "[random]", f"{randoms!r} is not a table")
+    both = sorted(set(grid) & (set(randoms) - {"draws", "seed"}))
+    if both:
+        raise _fail(path, f"[random] {both[0]}", "is also in [grid]; allowed: each field in one of [grid] and [random]")
     randoms = dict(randoms)
-    draws = randoms.pop("draws", 0 if not randoms else 1)
+    randoms_given = set(randoms)
+    draws = randoms.pop("draws", 1)
     seed = randoms.pop("seed", 0)
-    if isinstance(draws, bool) or not isinstance(draws, int) or not 0 <= draws <= 1_000_000:
-        raise _fail(path, "[random] draws", f"{draws!r} is not allowed; allowed: an integer from 0 to 1000000")
+    if isinstance(draws, bool) or not isinstance(draws, int) or not 1 <= draws <= 1_000_000:
+        raise _fail(path, "[random] draws", f"{draws!r} is not allowed; allowed: an integer from 1 to 1000000")
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise _fail(path, "[random] seed", f"{seed!r} is not an integer")
     samplers = []
@@ -127,6 +139,10 @@ def expand_cases(path, grid: dict, randoms: dict) -> list[dict]:
             raise _fail(path, f"[random] {name}", f"{bounds!r} is not allowed; allowed: [low, high] with low <= high")
         samplers.append((name, kind, bounds))
     if not samplers:
+        if "draws" in randoms_given or "seed" in randoms_given:
+            key = "draws" if "draws" in randoms_given else "seed"
+            raise _fail(path, f"[random] {key}", "given without any field to draw; allowed: with at least one "
+                                                 "\"section.key\" = { uniform = [low, high] } or { integers = [...] }")
         return grid_cases
     rng = random.Random(seed)
     cases = []
@@ -152,7 +168,12 @@ def load_study(path) -> Study:
     for section in data:
         if section not in ("study", "grid", "random"):
             raise _fail(path, f"[{section}]", "unknown section; allowed: study, grid, random")
+        if not isinstance(data[section], dict):
+            raise _fail(path, f"[{section}]", f"{data[section]!r} is not a table; allowed: a [{section}] table")
     study = data.get("study", {})
+    for key in ("scenario", "controller", "mode"):
+        if key in study and not isinstance(study[key], str):
+            raise _fail(path, f"[study] {key}", f"{study[key]!r} is not a string")
     for key in study:
         if key not in ("scenario", "controller", "mode"):
             raise _fail(path, f"[study] {key}", "unknown key; allowed: scenario, controller, mode")
@@ -179,7 +200,12 @@ def _worker_fmu(fmu_bytes: bytes) -> str:
 
     digest = hashlib.sha256(fmu_bytes).hexdigest()
     if digest not in _WORKER_FMUS or not os.path.exists(_WORKER_FMUS[digest]):
-        folder = tempfile.mkdtemp(prefix="spherebot-worker-")
+        try:  # the worker's own folder, which Dask removes when the worker closes
+            from distributed import get_worker
+
+            folder = tempfile.mkdtemp(prefix="spherebot-fmu-", dir=get_worker().local_directory)
+        except (ImportError, ValueError, AttributeError):
+            folder = tempfile.mkdtemp(prefix="spherebot-worker-")
         target = os.path.join(folder, "SphericalRobot.fmu")
         with open(target, "wb") as f:
             f.write(fmu_bytes)
@@ -403,29 +429,40 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     (out / "cases").mkdir(parents=True, exist_ok=True)
     done = {p.stem for p in (out / "cases").glob("*.json") if _readable_case(p)}
     todo = [c for c in study.cases if case_id(c) not in done]
-    print(f"{len(study.cases)} cases, {len(study.cases) - len(todo)} already done, {len(todo)} to run", file=stream)
+    summary = f"{len(study.cases)} cases, {len(study.cases) - len(todo)} already done, {len(todo)} to run"
+    if not todo:
+        print(summary, file=stream)
     fmu_bytes = Path(fmu_path).read_bytes()
     cluster = None
     interrupted = False
     if todo:
         if scheduler:
-            client = Client(scheduler)
+            try:
+                client = Client(scheduler, timeout=10)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ConfigurationError(f"--scheduler: cannot reach {scheduler} within 10 s ({type(exc).__name__}: "
+                                         f"{str(exc).splitlines()[0] if str(exc) else 'no answer'}); start one with "
+                                         "'dask scheduler', or leave --scheduler out for a LocalCluster") from None
         else:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                    processes=True, dashboard_address=None)
             client = Client(cluster)
+        print(summary, file=stream)  # after the cluster answered: an unreachable one is one line of error
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
         chunks = plan_chunks(study, todo, n_workers, chunk)
         try:
             shared = client.scatter(fmu_bytes, broadcast=True)
+            # each task carries the study without its case list: n tasks x n cases would grow with n squared
+            light = Study(study.path, study.base_data, study.base_name, study.base_source, study.controller,
+                          study.mode, [], study.grid_axes)
             futures = {}
             for part in chunks:
                 key = f"chunk-{case_id({'cases': [case_id(c) for c in part]})}"
                 if len(part) == 1 and lockstep_key(study, part[0]) is None:
-                    futures[client.submit(run_case, study, part[0], shared, str(out), save_runs, key=key,
+                    futures[client.submit(run_case, light, part[0], shared, str(out), save_runs, key=key,
                                           pure=False)] = 1
                 else:
-                    futures[client.submit(run_chunk, study, part, shared, str(out), save_runs, key=key,
+                    futures[client.submit(run_chunk, light, part, shared, str(out), save_runs, key=key,
                                           pure=False)] = len(part)
             with Progress(len(todo), "sweep", stream=stream) as progress:
                 try:
