@@ -95,3 +95,21 @@ def test_simulate_over_seeds_in_one_call(fmu_path, tmp_path, capsys):
     assert main(["simulate", "--scenario", "noisy", "--controller", "pid", "--out", str(out), "--fmu", str(fmu_path),
                  "--seeds", "1,1"]) == 2
     assert "distinct integers" in capsys.readouterr().err
+
+
+def test_concurrent_first_runs_build_the_helper_safely(fmu_path, tmp_path):
+    """Two processes on a fresh cache compile the batch helper at once: each stages it under a name of its own."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import dataclasses, sys\nfrom cosim.batch import run_batch\nfrom cosim.scenario import load_scenario\n"
+            "s = dataclasses.replace(load_scenario('nominal'), stop_time=0.01)\n"
+            "r = run_batch([s, s], 'pid', sys.argv[1])\nprint(all(x.complete for x in r))\n")
+    env = dict(os.environ, SPHEREBOT_CACHE_DIR=str(tmp_path / "fresh"))
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(fmu_path)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    assert all(out.strip() == "True" for out, _ in outputs)
+    assert not list((tmp_path / "fresh").glob("*.partial"))

@@ -130,3 +130,51 @@ def test_a_failing_sweep_case_is_recorded_and_the_rest_finish(fmu_path, tmp_path
     assert stored["failed"] and stored["error"] == rows[1]["error"]
     (tmp_path / "out" / "cases" / "foreign.json").write_text("not json at all")  # a foreign file: ignored, not fatal
     assert not sweep._readable_case(tmp_path / "out" / "cases" / "foreign.json")
+
+
+def test_ctrl_c_reaches_a_run_with_long_steps(fmu_path, tmp_path):
+    """10,000 RK4 sub-steps per sampling period in Model Exchange: Ctrl-C is looked for after every period."""
+    path = tmp_path / "slow.toml"
+    path.write_text(LONG)
+    out = tmp_path / "slow.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", str(path), "--controller",
+                             "pid", "--mode", "me", "--substeps", "10000", "--out", str(out), "--fmu", str(fmu_path)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 10.0  # a period takes well under a second here
+    assert json.loads(out.with_suffix(".json").read_text())["interrupted"]
+
+
+def test_a_run_too_large_for_memory_is_refused_up_front(fmu_path, tmp_path, capsys):
+    from cosim.master import _available_memory
+
+    available = _available_memory()
+    if available is None:
+        pytest.skip("no /proc/meminfo here to compare with")
+    steps = min(1e8, 2 * available / 400)  # rows of about 480 B: twice what is available
+    path = tmp_path / "huge.toml"
+    path.write_text(f"[simulation]\nstop_time = {steps * 1e-3:.0f}.0\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n")
+    out = tmp_path / "huge.csv"
+    assert main(["simulate", "--scenario", str(path), "--controller", "pid", "--out", str(out), "--fmu",
+                 str(fmu_path)]) == 2
+    assert "GiB, and this machine has" in capsys.readouterr().err and not out.exists()
+
+
+def test_sidecars_are_strict_json_even_with_non_finite_values(fmu_path, tmp_path):
+    import dataclasses
+
+    from cosim.master import run
+    from cosim.results import write_run
+    from cosim.scenario import load_scenario
+
+    result = run(dataclasses.replace(load_scenario("nominal"), stop_time=0.01), "pid-fnn", fmu_path, "cs")
+    result.max_abs_tau_rate = float("inf")
+    result.theorem1_condition_held = None
+    write_run(tmp_path / "r.csv", result, fmu_path)
+    text = (tmp_path / "r.json").read_text()
+    meta = json.loads(text, parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
+    assert meta["theorem1"]["max_abs_tau_rate"] == "inf"

@@ -68,6 +68,12 @@ def test_study_errors_name_the_file_and_key(tmp_path, text, message):
 
 
 def test_sweep_on_a_local_cluster_resumes(study_dir, fmu_path):
+    import tempfile
+
+    def left_behind():
+        return {p.name for p in Path(tempfile.gettempdir()).iterdir() if p.name.startswith("spherebot-worker-")}
+
+    before = left_behind()
     out = study_dir / "results"
     args = ["sweep", str(study_dir / "study.toml"), "--out", str(out), "--workers", "2", "--fmu", str(fmu_path),
             "--save-runs"]
@@ -77,6 +83,7 @@ def test_sweep_on_a_local_cluster_resumes(study_dir, fmu_path):
     assert set(pd.read_parquet(out / "metrics.parquet")["case"]) == set(frame["case"])
     assert (out / "figure.png").read_bytes()[:4] == b"\x89PNG"
     assert len(list((out / "runs").glob("*.csv"))) == 8
+    assert left_behind() <= before  # the workers' FMU copies live in their Dask folders, removed with them
     # the learning rate matters, and the rows say so
     by_rate = frame.groupby("controller.learning_rate")["iae"].mean()
     assert by_rate[100.0] < by_rate[10.0]
