@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 __all__ = ["ConfigurationError", "FMUError", "FMIStatusError", "RunFailed", "SimulationDiverged", "EXIT_USAGE",
-           "EXIT_RUNTIME"]
+           "EXIT_RUNTIME", "read_user_text"]
 
 EXIT_USAGE = 2  # bad command line, scenario file, FMU or output path
 EXIT_RUNTIME = 1  # the run itself failed
@@ -43,3 +43,23 @@ class RunFailed(RuntimeError):
     """A run of a multi-run command (reproduce, study) did not complete."""
 
     exit_status = EXIT_RUNTIME
+
+
+def read_user_text(path, what: str) -> str:
+    """A user's text file (UTF-8, a byte-order mark allowed), or a one-line ConfigurationError naming it.
+
+    `what` names the kind of file in the messages, e.g. "scenario file" or "run's CSV".
+    """
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        return path.read_bytes().decode("utf-8-sig")
+    except FileNotFoundError:
+        raise ConfigurationError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise ConfigurationError(f"{path}: is a directory, not a {what}") from None
+    except PermissionError:
+        raise ConfigurationError(f"{path}: cannot be read (permission denied)") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigurationError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); a {what} is text") from None

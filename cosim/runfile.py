@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, read_user_text
 from .results import sidecar_path
 
 __all__ = ["RunFile", "read_run"]
@@ -50,17 +50,7 @@ class RunFile:
 def read_run(path, need_sidecar: bool = False) -> RunFile:
     """The CSV's columns as float arrays, and its sidecar. Raises ConfigurationError with a one-line message."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigurationError(f"{path}: no such run file") from None
-    except IsADirectoryError:
-        raise ConfigurationError(f"{path}: is a directory, not a run's CSV") from None
-    except PermissionError:
-        raise ConfigurationError(f"{path}: cannot be read (permission denied)") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigurationError(f"{path}: not a run's CSV (not UTF-8 text at byte {exc.start})") from None
-    lines = text.splitlines()
+    lines = read_user_text(path, "run file").splitlines()
     if not lines or not lines[0].startswith("time,"):
         raise ConfigurationError(f"{path}: not a run's CSV (its first line must be the header 'time,...', as "
                                  "'spherebot simulate' writes it)")

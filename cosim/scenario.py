@@ -27,7 +27,7 @@ from plant_model import PARAMETER_NAMES, ParameterError, RobotParameters
 
 from fmu.variables import PARAMETERS as _FMU_PARAMETERS
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, read_user_text
 from .noise import NOISE_WHERE, SNR_OF
 
 __all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario"]
@@ -308,16 +308,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     if path.suffix != ".toml" and not path.exists():
         raise ConfigurationError(f"unknown scenario '{name_or_path}'{_suggest(name_or_path, BUILT_IN_SCENARIOS)}; "
                                  f"allowed: {', '.join(BUILT_IN_SCENARIOS)} or a path to a .toml file")
-    try:
-        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark, as some editors write, is not an error
-    except FileNotFoundError:
-        raise ConfigurationError(f"{path}: no such scenario file") from None
-    except IsADirectoryError:
-        raise ConfigurationError(f"{path}: is a directory, not a scenario file") from None
-    except PermissionError:
-        raise ConfigurationError(f"{path}: cannot be read (permission denied)") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigurationError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    text = read_user_text(path, "scenario file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

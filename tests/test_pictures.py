@@ -130,7 +130,7 @@ def test_bad_input_gets_one_line_and_exit_2(runs, tmp_path, capsys):
         (["animate", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "a.gif")], "no such run file"),
         (["animate", str(old), "--out", str(tmp_path / "a.gif")], "no column theta, alpha; animate needs the states"),
         (["animate", str(lonely), "--out", str(tmp_path / "a.gif")], "lonely.json: no such sidecar"),
-        (["animate", str(tmp_path / "garbage.csv"), "--out", str(tmp_path / "a.gif")], "not a run's CSV"),
+        (["animate", str(tmp_path / "garbage.csv"), "--out", str(tmp_path / "a.gif")], "garbage.csv: not UTF-8"),
         (["animate", str(runs["pid"]), "--out", str(tmp_path / "a.avi")], "has no known format"),
         (["animate", str(runs["pid"]), "--out", str(tmp_path / "a.gif"), "--fps", "0"], "--fps: 0 is out of range"),
         (["animate", str(runs["pid"]), "--out", str(tmp_path / "a.gif"), "--from", "1.5", "--to", "1.0"],

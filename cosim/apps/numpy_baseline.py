@@ -30,47 +30,67 @@ def f(x, tau):
     return np.array([th_d, al_d, qdd[0], qdd[1]])
 
 
-c_a, s_a = np.array([-1.0, 0.0, 1.0]), np.ones(3)
-c_b, s_b = np.array([-2.0, 0.0, 2.0]), np.full(3, 2.0)
-F = np.zeros((3, 3))
-x = np.zeros(4)
-e_prev = None
-ed_prev = None
-integral = 0.0
-rows = []
-for k in range(int(round(T / h)) + 1):
-    t = k * h
-    ref = 1.0 if t < 5.0 else (2.0 if t < 10.0 else 1.5)
-    omega = x[2]
-    e = ref - omega
-    ed = 0.0 if e_prev is None else (e - e_prev) / h
-    edd = 0.0 if ed_prev is None else (ed - ed_prev) / h
-    e_prev, ed_prev = e, ed
-    exponents = (((e - c_a) / s_a) ** 2)[:, None] + (((ed - c_b) / s_b) ** 2)[None, :]
-    W = np.exp(-(exponents - exponents.min()))  # shifted, or the derivative kick gives 0/0
-    W = W / np.sum(W)
-    tau_n = np.sum(W * F)
-    u = k_p * e + k_d * ed
-    integral += u * h
-    tau_c = a_pi * u + b_pi * integral
-    tau = tau_c - tau_n
-    rows.append((t, ref, omega, tau, tau_c, tau_n))
-    sgn = tau_c / (abs(tau_c) + delta)
-    sA, sB = e - c_a, ed - c_b
-    F = F - h * W / np.sum(W * W) * alpha * sgn
-    c_a = c_a + h * (ed + sA * alpha * sgn)
-    s_a = np.clip(s_a - h * (s_a + s_a**3 / max(sA @ sA, 1e-6)) * alpha * sgn, 1e-3, 1e6)
-    c_b = c_b + h * (edd + sB * alpha * sgn)
-    s_b = np.clip(s_b - h * (s_b + s_b**3 / max(sB @ sB, 1e-6)) * alpha * sgn, 1e-3, 1e6)
-    if k == int(round(T / h)):
-        break
-    k1 = f(x, tau)
-    k2 = f(x + h / 2 * k1, tau)
-    k3 = f(x + h / 2 * k2, tau)
-    k4 = f(x + h * k3, tau)
-    x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+class NumpyController:
+    """PID + FNN on NumPy arrays, the obvious way (also the controller of the FMPy yardstick, fmpy_loop.py)."""
 
-if "--out" in sys.argv:
-    np.savetxt(sys.argv[sys.argv.index("--out") + 1], np.array(rows), delimiter=",",
-               header="time,reference,omega,tau,tau_c,tau_n", comments="")
-print(f"numpy loop: {len(rows)} steps, {time.perf_counter() - START:.3f} s in the loop")
+    def __init__(self):
+        self.c_a, self.s_a = np.array([-1.0, 0.0, 1.0]), np.ones(3)
+        self.c_b, self.s_b = np.array([-2.0, 0.0, 2.0]), np.full(3, 2.0)
+        self.F = np.zeros((3, 3))
+        self.e_prev = self.ed_prev = None
+        self.integral = 0.0
+
+    def step(self, ref, omega):
+        """(tau, tau_c, tau_n) for one sampling period; learns from tau_c."""
+        e = ref - omega
+        ed = 0.0 if self.e_prev is None else (e - self.e_prev) / h
+        edd = 0.0 if self.ed_prev is None else (ed - self.ed_prev) / h
+        self.e_prev, self.ed_prev = e, ed
+        exponents = (((e - self.c_a) / self.s_a) ** 2)[:, None] + (((ed - self.c_b) / self.s_b) ** 2)[None, :]
+        W = np.exp(-(exponents - exponents.min()))  # shifted, or the derivative kick gives 0/0
+        W = W / np.sum(W)
+        tau_n = np.sum(W * self.F)
+        u = k_p * e + k_d * ed
+        self.integral += u * h
+        tau_c = a_pi * u + b_pi * self.integral
+        sgn = tau_c / (abs(tau_c) + delta)
+        sA, sB = e - self.c_a, ed - self.c_b
+        self.F = self.F - h * W / np.sum(W * W) * alpha * sgn
+        self.c_a = self.c_a + h * (ed + sA * alpha * sgn)
+        self.s_a = np.clip(self.s_a - h * (self.s_a + self.s_a**3 / max(sA @ sA, 1e-6)) * alpha * sgn, 1e-3, 1e6)
+        self.c_b = self.c_b + h * (edd + sB * alpha * sgn)
+        self.s_b = np.clip(self.s_b - h * (self.s_b + self.s_b**3 / max(sB @ sB, 1e-6)) * alpha * sgn, 1e-3, 1e6)
+        return tau_c - tau_n, tau_c, tau_n
+
+
+def reference(t):
+    return 1.0 if t < 5.0 else (2.0 if t < 10.0 else 1.5)
+
+
+def main():
+    controller = NumpyController()
+    x = np.zeros(4)
+    rows = []
+    n = int(round(T / h))
+    for k in range(n + 1):
+        t = k * h
+        ref = reference(t)
+        omega = x[2]
+        tau, tau_c, tau_n = controller.step(ref, omega)
+        rows.append((t, ref, omega, tau, tau_c, tau_n))
+        if k == n:
+            break
+        k1 = f(x, tau)
+        k2 = f(x + h / 2 * k1, tau)
+        k3 = f(x + h / 2 * k2, tau)
+        k4 = f(x + h * k3, tau)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return rows
+
+
+if __name__ == "__main__":
+    rows = main()
+    if "--out" in sys.argv:
+        np.savetxt(sys.argv[sys.argv.index("--out") + 1], np.array(rows), delimiter=",",
+                   header="time,reference,omega,tau,tau_c,tau_n", comments="")
+    print(f"numpy loop: {len(rows)} steps, {time.perf_counter() - START:.3f} s in the loop")
