@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 import ctypes
+import os
 import shutil
 import tempfile
 import zipfile
@@ -313,6 +314,11 @@ class PlantFMU:
         self._keep_callbacks = callbacks  # the FMU holds pointers into it for its lifetime
         return callbacks
 
+    def _devnull(self) -> int:
+        if getattr(self, "_null_fd", None) is None:
+            self._null_fd = os.open(os.devnull, os.O_WRONLY)
+        return self._null_fd
+
     def _last_message(self) -> str:
         return self.messages[-1] if self.messages else ""
 
@@ -435,14 +441,22 @@ class PlantFMU:
         if self._cvode is not None:
             import sys
 
-            self._cvode.reset(self.time)  # the held input (or zeta) may have jumped here
             swallowed = []  # FMPy's CVode callbacks raise inside ctypes: keep their reports off stderr
             hook, sys.unraisablehook = sys.unraisablehook, swallowed.append
+            sys.stdout.flush()
+            sys.stderr.flush()
+            saved = (os.dup(1), os.dup(2))  # SUNDIALS prints its warnings and errors itself: the exception carries them
+            os.dup2(self._devnull(), 1)
+            os.dup2(self._devnull(), 2)
             try:
+                self._cvode.reset(self.time)  # the held input (or zeta) may have jumped here
                 self._cvode.step(self.time, self.time + h)
             except RuntimeError as exc:
-                raise FMIStatusError(f"CVode ({exc})", 3, self.time, self._last_message()) from None
+                raise FMIStatusError(f"CVode ({str(exc).splitlines()[0]})", 3, self.time, self._last_message()) from None
             finally:
+                for fd, copy in zip((1, 2), saved):
+                    os.dup2(copy, fd)
+                    os.close(copy)
                 sys.unraisablehook = hook
             if swallowed:
                 raise FMIStatusError(f"CVode (a callback failed: {swallowed[0].exc_value})", 3, self.time,
@@ -497,6 +511,9 @@ class PlantFMU:
             except Exception:
                 pass
             self.fmu = None
+        if getattr(self, "_null_fd", None) is not None:
+            os.close(self._null_fd)
+            self._null_fd = None
         if getattr(self, "_unzipdir", None) and getattr(self, "_owns_unzipdir", True):
             shutil.rmtree(self._unzipdir, ignore_errors=True)
         self._unzipdir = None

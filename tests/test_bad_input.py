@@ -428,3 +428,13 @@ def test_reference_samples_equal_the_schedule_everywhere():
         n = int(2 / h)
         assert reference_samples(schedule, h, n) == [schedule_value(schedule, k * h, schedule[0][1])
                                                      for k in range(n + 1)]
+
+
+def test_a_cvode_failure_is_one_line(workdir, fmu_path):
+    """A singular plant (no inertias, a weightless shell) makes CVode fail at once: one line, exit 1, nothing of
+    SUNDIALS' or FMPy's own reports on either stream."""
+    path = scenario(workdir, "singular.toml", GOOD + "[plant]\nI_s = 0.0\nI_p = 0.0\nM_s = 1e-300\n")
+    done = spherebot(["simulate", "--scenario", path, "--controller", "pid", "--mode", "me", "--solver", "cvode",
+                      "--out", str(workdir / "singular.csv"), "--fmu", str(fmu_path)])
+    assert_clean_failure(done, 1, r"CVode .* \(the FMU says: fmi2GetDerivatives: non-physical state")
+    assert done.stdout == ""
