@@ -286,11 +286,9 @@ def _cell_summary(cell) -> str:
 
 def figure(study: dict, path: Path) -> None:
     """Mean ± 95 % interval of each measure (averaged over the segments per seed), PID beside PID + FNN."""
-    import matplotlib
+    from .style import CONTROLLER_COLOURS, pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     cells = study["cells"]
     rows = study["rows"]
     names = (("rise_time_ma", "rise time (moving average) [s]"), ("settling_time_ma", "settling time (moving average) [s]"),
@@ -301,8 +299,8 @@ def figure(study: dict, path: Path) -> None:
     fig, axes = plt.subplots(len(names), 1, figsize=(max(10, 0.6 * len(cells)), 11), sharex=True)
     x = np.arange(len(cells))
     for ax, (name, label) in zip(axes, names):
-        for offset, controller, colour, text in ((-0.17, "pid", "tab:blue", "PID"),
-                                                 (0.17, "pid-fnn", "tab:orange", "PID + FNN")):
+        for offset, controller, text in ((-0.17, "pid", "PID"), (0.17, "pid-fnn", "PID + FNN")):
+            colour = CONTROLLER_COLOURS[controller]
             means, halves = [], []
             for c in cells:
                 per_seed = {}
@@ -325,10 +323,7 @@ def figure(study: dict, path: Path) -> None:
                       "(never settled = segment length)")
     axes[-1].set_xticks(x, labels, fontsize=7)
     fig.tight_layout()
-    partial = path.with_name(path.name + ".partial.png")
-    fig.savefig(partial, dpi=100)
-    plt.close(fig)
-    partial.replace(path)
+    save_figure(fig, path)
 
 
 def write_noise_study(study: dict, out_dir) -> dict:
