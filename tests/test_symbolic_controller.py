@@ -1,0 +1,88 @@
+"""The controller step as one CasADi expression (controller/symbolic.py): equal to the readable Python
+controller step by step, evaluated by CasADi and as generated C compiled by gcc. The groundwork of the
+controller FMU (issue 16) and of a compiled batch step."""
+
+import ctypes
+import dataclasses
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from controller import make_controller
+from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout, step_function
+from cosim.master import run
+from cosim.scenario import load_scenario
+
+CASES = [("nominal", "pid-fnn", {}), ("nominal", "pd-fnn", {}), ("nominal", "pid", {}), ("nominal", "pd", {}),
+         ("damping-steps", "pid-fnn", {}),
+         ("nominal", "pid-fnn", {"width_law": "per-set", "learning_dead_zone": 0.01, "derivative_time_constant": 0.01}),
+         ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0})]
+
+
+def closed_loop_inputs(fmu_path, scenario, kind, settings, seconds=6.0):
+    """The reference and the measured omega of a real closed-loop run: what each controller is fed."""
+    s = dataclasses.replace(load_scenario(scenario), controller=settings, stop_time=seconds)
+    result = run(s, kind, fmu_path, "cs")
+    return s.controller_config(kind), result.array("reference"), result.array("omega_measured")
+
+
+@pytest.mark.parametrize("scenario, kind, settings", CASES)
+def test_symbolic_step_equals_the_python_controller(fmu_path, scenario, kind, settings):
+    config, reference, measured = closed_loop_inputs(fmu_path, scenario, kind, settings)
+    python = make_controller(config)
+    step = step_function(config.n_error_sets, config.n_error_rate_sets)
+    z, p = np.array(initial_state(config)), np.array(settings_vector(config))
+    worst = 0.0
+    for r, m in zip(reference, measured):
+        expected = python.step(r, m, 1e-3)
+        out = step(z, r, m, 1e-3, p)
+        z = np.array(out[0]).ravel()
+        got = [float(v) for v in out[1:]]
+        worst = max(worst, max(abs(a - b) for a, b in zip(expected, got)))
+    assert worst <= 1e-12
+    layout = state_layout(config.n_error_sets, config.n_error_rate_sets)
+    if python.fnn is not None:  # the learned parameters too
+        np.testing.assert_allclose(z[layout["f"]], python.fnn.consequents, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(z[layout["sigma_a"]], python.fnn.widths_a, rtol=1e-12, atol=1e-12)
+    assert z[layout["max_abs_tau_rate"]][0] == pytest.approx(python.max_abs_tau_rate, rel=1e-12)
+
+
+def test_generated_c_equals_the_python_controller(fmu_path, tmp_path):
+    """CasADi's C for the step, compiled with gcc and called through its ABI, gives the same numbers."""
+    import casadi as ca
+
+    config, reference, measured = closed_loop_inputs(fmu_path, "damping-steps", "pid-fnn", {}, seconds=15.0)
+    step = step_function(3, 3)
+    generator = ca.CodeGenerator("controller_step.c", {"with_header": False})
+    generator.add(step)
+    source = tmp_path / "controller_step.c"
+    source.write_text(generator.dump())
+    library = tmp_path / "controller_step.so"
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    subprocess.run([compiler, "-O2", "-fPIC", "-shared", "-o", str(library), str(source), "-lm"], check=True)
+    lib = ctypes.CDLL(str(library))
+    double_p = ctypes.POINTER(ctypes.c_double)
+    fn = lib.controller_step
+    fn.restype = ctypes.c_int
+    n_z = len(initial_state(config))
+    z = (ctypes.c_double * n_z)(*initial_state(config))
+    z_next = (ctypes.c_double * n_z)()
+    p = (ctypes.c_double * len(SETTING_NAMES))(*settings_vector(config))
+    scalars = [(ctypes.c_double * 1)() for _ in range(3)]  # reference, measurement, dt
+    outputs = [(ctypes.c_double * 1)() for _ in range(5)]
+    args = (double_p * 5)(ctypes.cast(z, double_p), *[ctypes.cast(s, double_p) for s in scalars],
+                          ctypes.cast(p, double_p))
+    results = (double_p * 6)(ctypes.cast(z_next, double_p), *[ctypes.cast(o, double_p) for o in outputs])
+    iw = (ctypes.c_longlong * max(1, step.sz_iw()))()
+    w = (ctypes.c_double * max(1, step.sz_w()))()
+    python = make_controller(config)
+    worst = 0.0
+    for r, m in zip(reference, measured):
+        scalars[0][0], scalars[1][0], scalars[2][0] = r, m, 1e-3
+        assert fn(args, results, iw, w, 0) == 0
+        ctypes.memmove(z, z_next, ctypes.sizeof(z))
+        expected = python.step(r, m, 1e-3)
+        worst = max(worst, max(abs(a - o[0]) for a, o in zip(expected, outputs)))
+    assert worst <= 1e-12
