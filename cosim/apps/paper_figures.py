@@ -124,10 +124,13 @@ def _comparison(number, runs, metrics, kinds) -> str:
             "as in the paper (derivative kicks at the steps clipped).")
 
 
-def draw_paper_figures(out: Path, results: dict, metrics: dict) -> list[dict]:
-    """Figs. 5-13 as PNG into out; returns, in the paper's order, each file, caption and one-line comparison."""
+def draw_paper_figures(out: Path, results: dict, metrics: dict, numbers=None) -> list[dict]:
+    """Figs. 5-13 (or those in `numbers`) as PNG into out; returns, in the paper's order, each file, caption and
+    one-line comparison."""
     written = []
     for number, stem, caption, scenario, kinds, what in PAPER_FIGURES:
+        if numbers is not None and number not in numbers:
+            continue
         runs = {kind: results[(scenario, kind)] for kind in kinds}
         fig = _draw(number, caption, runs, kinds, what)
         name = f"{stem}.png"
@@ -135,6 +138,11 @@ def draw_paper_figures(out: Path, results: dict, metrics: dict) -> list[dict]:
         written.append({"number": number, "file": name, "caption": caption,
                         "comparison": _comparison(number, runs, {k: metrics[(scenario, k)] for k in kinds}, kinds)})
     return written
+
+
+def draw_in_worker(out: Path, results: dict, metrics: dict, numbers) -> tuple[list[dict], list[str]]:
+    """The share of the figures a second process draws: some of the paper's, and ours."""
+    return draw_paper_figures(out, results, metrics, numbers), draw_our_figures(out, results)
 
 
 def draw_our_figures(out: Path, results: dict) -> list[str]:

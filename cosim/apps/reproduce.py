@@ -15,7 +15,7 @@ from ..metrics import (METRIC_NAMES, MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, 
                        takeover_ratios)
 from ..results import atomic_write, csv_bytes, write_run
 from ..scenario import load_scenario
-from .paper_figures import draw_our_figures, draw_paper_figures
+from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
@@ -197,12 +197,18 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         seeds = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
     try:
         results, metrics, takeover = _runs(out, fmu_path, mode, profile, progress, stop_requested)
-        if pool is not None:
-            ours = pool.submit(draw_our_figures, out, results)
         print("figures: the paper's Figs. 5-13 and ours", file=stream, flush=True)
-        paper_figures = draw_paper_figures(out, results, metrics)
+        if pool is not None:  # Figs. 10-13 and ours in the second process, Figs. 5-9 here
+            ours = pool.submit(draw_in_worker, out, results, metrics, (10, 11, 12, 13))
+            paper_figures = draw_paper_figures(out, results, metrics, (5, 6, 7, 8, 9))
+        else:
+            paper_figures = draw_paper_figures(out, results, metrics)
         try:
-            figures = ours.result() if ours is not None else draw_our_figures(out, results)
+            if ours is not None:
+                more, figures = ours.result()
+                paper_figures = sorted(paper_figures + more, key=lambda f: f["number"])
+            else:
+                figures = draw_our_figures(out, results)
             print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream,
                   flush=True)
             noise = seeds.result() if seeds is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
