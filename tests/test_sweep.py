@@ -199,3 +199,27 @@ def test_figure_shows_a_distribution_per_grid_value_and_counts_never_settled(tmp
                         Study(tmp_path / "s.toml", {}, "nominal", "nominal", "pid-fnn", "cs", [],
                               ["controller.learning_rate", "plant.zeta"]))
     assert heat.axes[0].images and "never" in " ".join(t.get_text() for t in heat.axes[0].texts)
+
+
+def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere():
+    import io
+
+    from cosim.apps.progress import Progress
+
+    plain = io.StringIO()
+    with Progress(20, "sweep", stream=plain) as progress:
+        for k in range(20):
+            progress.update(1, failed=int(k == 3))
+    lines = plain.getvalue().splitlines()
+    assert lines[-1].startswith("sweep: 20/20 cases") and lines[-1].endswith("1 failed")
+    assert 2 <= len(lines) <= 11  # a line a tenth, not a line a case
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Terminal()
+    with Progress(5, "sweep", stream=tty) as progress:
+        for _ in range(5):
+            progress.update(1)
+    assert "5/5" in tty.getvalue() and "\r" in tty.getvalue()  # tqdm redraws one line
