@@ -314,8 +314,14 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         study = load_study(Path(d) / "study.toml")
         noisy = [case_scenario(study, c) for c in study.cases]
     one_batch, _ = _best(lambda: run_batch(noisy, "pid-fnn", fmu_path), 1)
-    sweep_128, sweep_128_memory = _sweep_process(128, fmu_path)
-    big = _sweep_process(sweep_cases, fmu_path) if sweep_cases else None
+    try:  # the sweep rows need the 'sweep' extra (Dask, and psutil with it)
+        import distributed  # noqa: F401
+        import psutil  # noqa: F401
+
+        sweep_128, sweep_128_memory = _sweep_process(128, fmu_path)
+        big = _sweep_process(sweep_cases, fmu_path) if sweep_cases else None
+    except ImportError:
+        sweep_128 = sweep_128_memory = big = None
     rows["(f) plain NumPy loop"] = numpy_loop_time / steps
 
     env = dict(os.environ)
@@ -347,9 +353,13 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)
     print(f"| `python -m cosim.apps.fmpy_loop` (hand-written FMPy loop, NumPy controller) | {fmpy_process:.3f} | "
           f"simulate is {simulate_process / fmpy_process:.3f} of it |", file=stream)
-    print(f"| `spherebot sweep` of 128 noisy PID + FNN cases, LocalCluster with 2 workers | {sweep_128:.3f} | "
-          f"{sweep_128 / one_batch:.3f} of one run_batch of the same 128 ({one_batch:.3f} s); peak "
-          f"{sweep_128_memory:.0f} MiB |", file=stream)
+    if sweep_128 is None:
+        print("| `spherebot sweep` rows | - | need the 'sweep' extra: pip install 'spherebot-cosim[sweep]' |",
+              file=stream)
+    else:
+        print(f"| `spherebot sweep` of 128 noisy PID + FNN cases, LocalCluster with 2 workers | {sweep_128:.3f} | "
+              f"{sweep_128 / one_batch:.3f} of one run_batch of the same 128 ({one_batch:.3f} s); peak "
+              f"{sweep_128_memory:.0f} MiB |", file=stream)
     if big:
         print(f"| `spherebot sweep` of {sweep_cases} noisy PID + FNN cases, 2 workers | {big[0]:.1f} | peak memory "
               f"{big[1]:.0f} MiB (all processes) |", file=stream)
