@@ -295,6 +295,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     from cosim.apps.sweep import load_study, run_study
 
+    import importlib.util
+
+    if importlib.util.find_spec("distributed") is None or importlib.util.find_spec("pyarrow") is None:
+        raise UsageError("sweep needs Dask and pyarrow, the 'sweep' extra: pip install 'spherebot-cosim[sweep]'")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers: {args.workers} is out of range; allowed: an integer from 1 to 256")
     if args.workers is not None and args.scheduler:
