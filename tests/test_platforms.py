@@ -1,5 +1,5 @@
-"""Every shipped binary is executed where it can be: the importer in tests/importer, built by zig for each
-target, runs the linux64 library natively, the win64 DLL under Wine and the aarch64-linux library under QEMU
+"""Every shipped binary is executed where it can be: the importers in tests/importer (FMI 2.0 and 3.0), built
+by zig for each target, run the linux64 library natively, the win64 DLL under Wine and the aarch64-linux library under QEMU
 user-mode emulation, and every printed number is compared with the native gcc-built binary's.
 
 Tolerances, and why: the aarch64-linux binary and the native one both use glibc's libm and are built
@@ -24,7 +24,10 @@ from fmpy import read_model_description
 from fmu import build_fmu
 from fmu.build import zig_command
 
-IMPORTER = Path(__file__).parent / "importer" / "fmi2_importer.c"
+IMPORTERS = {2: Path(__file__).parent / "importer" / "fmi2_importer.c",
+             3: Path(__file__).parent / "importer" / "fmi3_importer.c"}
+FOLDERS = {2: {"linux64": "linux64", "win64": "win64", "aarch64-linux": "aarch64-linux"},
+           3: {"linux64": "x86_64-linux", "win64": "x86_64-windows", "aarch64-linux": "aarch64-linux"}}
 ARM_SYSROOT = Path("/usr/aarch64-linux-gnu")  # Debian's libc6-arm64-cross: the loader and libc QEMU needs
 IMPORTER_FLAGS = ("-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
 RUNS = {  # platform -> (zig target, executable suffix, library suffix)
@@ -50,13 +53,15 @@ def runner_or_skip(platform):
                     "libc6-arm64-cross")
 
 
-@pytest.fixture(scope="module")
-def unpacked(fmu_cache, tmp_path_factory):
-    fmu = build_fmu(platforms=("linux64", "win64", "aarch64-linux"))
-    root = tmp_path_factory.mktemp("platforms")
+@pytest.fixture(scope="module", params=[2, 3], ids=["fmi2", "fmi3"])
+def unpacked(request, fmu_cache, tmp_path_factory):
+    """(folder, GUID or instantiation token, FMI version) of an unpacked FMU with the three runnable binaries."""
+    version = request.param
+    fmu = build_fmu(platforms=("linux64", "win64", "aarch64-linux"), fmi_version=version)
+    root = tmp_path_factory.mktemp(f"platforms-fmi{version}")
     with zipfile.ZipFile(fmu) as archive:
         archive.extractall(root)
-    return root, read_model_description(str(fmu)).guid
+    return root, read_model_description(str(fmu)).guid, version
 
 
 @pytest.fixture(scope="module")
@@ -64,11 +69,11 @@ def wine_prefix(tmp_path_factory):
     return tmp_path_factory.mktemp("wine-prefix")
 
 
-def build_importer(root: Path, platform: str, out_dir: Path) -> Path:
+def build_importer(root: Path, platform: str, out_dir: Path, version: int = 2) -> Path:
     zig_target, exe_suffix, _ = RUNS[platform]
-    exe = out_dir / f"fmi2_importer-{platform}{exe_suffix}"
-    cmd = [*zig_command(), "-target", zig_target, *IMPORTER_FLAGS, "-I", str(root / "sources"), "-o", str(exe),
-           str(IMPORTER)]
+    exe = out_dir / f"fmi{version}_importer-{platform}{exe_suffix}"
+    cmd = [*zig_command(), "-target", zig_target, *IMPORTER_FLAGS, "-I", str(root / "sources"), "-I",
+           str(IMPORTERS[version].parent), "-o", str(exe), str(IMPORTERS[version])]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return exe
@@ -114,21 +119,26 @@ def differences(reference: str, other: str, rtol: float, atol: float) -> list[st
 TOLERANCE = {"linux64": (0.0, 0.0), "aarch64-linux": (0.0, 0.0), "win64": (1e-12, 1e-14)}
 
 
+def library_of(root: Path, platform: str, version: int) -> Path:
+    return root / "binaries" / FOLDERS[version][platform] / f"SphericalRobot{RUNS[platform][2]}"
+
+
 @pytest.fixture(scope="module")
 def native_output(unpacked, tmp_path_factory):
-    root, guid = unpacked
-    exe = build_importer(root, "linux64", tmp_path_factory.mktemp("importer"))
-    done = run_importer("linux64", exe, root / "binaries" / "linux64" / "SphericalRobot.so", guid)
+    root, guid, version = unpacked
+    exe = build_importer(root, "linux64", tmp_path_factory.mktemp("importer"), version)
+    done = run_importer("linux64", exe, library_of(root, "linux64", version), guid)
     assert done.returncode == 0 and done.stdout.endswith("done\n"), done.stdout + done.stderr
     return done.stdout
 
 
 def test_native_output_is_the_fmpy_result(unpacked, native_output):
-    """The reference itself is right: its Co-Simulation omega equals what FMPy computes with the same library."""
+    """The reference itself is right: its Co-Simulation omega equals what FMPy computes with the same library,
+    and the FMI 3.0 build prints what the FMI 2.0 build prints."""
     import numpy as np
     from fmpy import simulate_fmu
 
-    root, _ = unpacked
+    root, _, version = unpacked
     assert len(native_output.splitlines()) == 107
     # before the damping change at 1.5 s, a plain FMPy run with the same torques gives the same omega
     line = [line for line in native_output.splitlines() if line.startswith("cs step 1500 outputs")][0]
@@ -139,21 +149,27 @@ def test_native_output_is_the_fmpy_result(unpacked, native_output):
     result = simulate_fmu(str(root), fmi_type="CoSimulation", stop_time=1.5, step_size=1e-3, output_interval=1e-3,
                           input=signal, output=["omega"])
     assert omega == pytest.approx(float(result["omega"][-1]), rel=1e-9)
+    NATIVE[version] = native_output.splitlines()[1:]  # after the version line
+    if len(NATIVE) == 2:
+        assert NATIVE[2] == NATIVE[3]
+
+
+NATIVE: dict[int, list[str]] = {}
 
 
 @pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
 def test_binary_on_its_platform_prints_the_native_numbers(unpacked, native_output, wine_prefix, tmp_path, platform):
     runner_or_skip(platform)
-    root, guid = unpacked
-    exe = build_importer(root, platform, tmp_path)
-    library = root / "binaries" / platform / f"SphericalRobot{RUNS[platform][2]}"
-    done = run_importer(platform, exe, library, guid, wine_prefix)
+    root, guid, version = unpacked
+    exe = build_importer(root, platform, tmp_path, version)
+    done = run_importer(platform, exe, library_of(root, platform, version), guid, wine_prefix)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     rtol, atol = TOLERANCE[platform]
     assert differences(native_output, done.stdout, rtol, atol) == []
 
 
-def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: str | None = None) -> Path:
+def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: str | None = None,
+                   wrapper_name: str = "fmi2_wrapper.c") -> Path:
     """The FMU's own sources, built for `platform` as the FMU's binary is, with a defect put in: -D defines, or
     the FMI function `rename` defined under another name (so the library lacks that export)."""
     from fmu.build import PLATFORMS, ZIG_FLAGS
@@ -161,7 +177,7 @@ def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: 
     sources = out / "sources"
     shutil.copytree(root / "sources", sources)
     if rename:
-        wrapper = sources / "fmi2_wrapper.c"
+        wrapper = sources / wrapper_name
         text = wrapper.read_text()
         assert f"{rename}(" in text
         wrapper.write_text(text.replace(f"{rename}(", f"renamed_{rename}("))
@@ -177,11 +193,13 @@ def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: 
 def test_a_broken_binary_is_caught(unpacked, native_output, wine_prefix, tmp_path, platform):
     """Not vacuous: a binary with the wrong export list fails the run; one that computes wrongly fails the compare."""
     runner_or_skip(platform)
-    root, guid = unpacked
-    exe = build_importer(root, platform, tmp_path)
-    wrong_exports = broken_library(root, platform, tmp_path / "exports", rename="fmi2DoStep")
+    root, guid, version = unpacked
+    exe = build_importer(root, platform, tmp_path, version)
+    do_step = f"fmi{version}DoStep"
+    wrong_exports = broken_library(root, platform, tmp_path / "exports", rename=do_step,
+                                   wrapper_name=f"fmi{version}_wrapper.c")
     done = run_importer(platform, exe, wrong_exports, guid, wine_prefix)
-    assert done.returncode == 1 and "missing export fmi2DoStep" in done.stdout
+    assert done.returncode == 1 and f"missing export {do_step}" in done.stdout
     # A model that mixes up sin and cos loads and runs, and gives other numbers.
     wrong_model = broken_library(root, platform, tmp_path / "model", "-Dsin=cos")
     done = run_importer(platform, exe, wrong_model, guid, wine_prefix)

@@ -11,45 +11,10 @@
  * sources/model_config.h (the one variable table), so this file names no variable by number.
  * Exit status: 0 done, 1 a call failed (the line names it), 2 usage.
  */
-#include <math.h>
 #include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
 #include "fmi2Functions.h"
-#include "model_config.h"
-
-#ifdef _WIN32
-#include <windows.h>
-static void *load_library(const char *path) { return (void *)LoadLibraryA(path); }
-static void *symbol(void *library, const char *name) { return (void *)GetProcAddress((HMODULE)library, name); }
-#else
-#include <dlfcn.h>
-static void *load_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-static void *symbol(void *library, const char *name) { return dlsym(library, name); }
-#endif
-
-static void *library;
-
-static void *function(const char *name) {
-    void *f = symbol(library, name);
-    if (!f) {
-        printf("missing export %s\n", name);
-        exit(1);
-    }
-    return f;
-}
-
-#define BIND(name) name##TYPE *name = (name##TYPE *)function(#name)
-#define CHECK(call)                                                            \
-    do {                                                                       \
-        fmi2Status status_ = (call);                                           \
-        if (status_ != fmi2OK) {                                               \
-            printf("call failed: %s -> status %d\n", #call, (int)status_);    \
-            exit(1);                                                           \
-        }                                                                      \
-    } while (0)
+#include "common.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -60,27 +25,6 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     vfprintf(stderr, message, args);
     fputc('\n', stderr);
     va_end(args);
-}
-
-static int find(const char *name) {
-    for (int i = 0; i < N_VARIABLES; i++)
-        if (strcmp(VAR_NAME[i], name) == 0) return i;
-    printf("no variable %s in model_config.h\n", name);
-    exit(1);
-}
-
-static void print_values(const char *label, const double *values, size_t n) {
-    printf("%s", label);
-    for (size_t i = 0; i < n; i++) printf(" %.17g", values[i]);
-    printf("\n");
-}
-
-/* Value references of one kind, in table order (the table's order is the states' order). */
-static size_t refs_of_kind(int kind, fmi2ValueReference *refs) {
-    size_t n = 0;
-    for (int i = 0; i < N_VARIABLES; i++)
-        if (VAR_KIND[i] == kind) refs[n++] = (fmi2ValueReference)i;
-    return n;
 }
 
 int main(int argc, char **argv) {

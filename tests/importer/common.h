@@ -1,0 +1,68 @@
+/* What the FMI 2.0 and FMI 3.0 test importers share: loading the library, binding functions, the
+ * variable table from the FMU's own model_config.h, printing with round-trip precision. */
+#ifndef IMPORTER_COMMON_H
+#define IMPORTER_COMMON_H
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "model_config.h"
+
+#ifdef _WIN32
+#include <windows.h>
+static void *load_library(const char *path) { return (void *)LoadLibraryA(path); }
+static void *symbol(void *library, const char *name) { return (void *)GetProcAddress((HMODULE)library, name); }
+#else
+#include <dlfcn.h>
+static void *load_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *symbol(void *library, const char *name) { return dlsym(library, name); }
+#endif
+
+static void *library;
+
+static void *function(const char *name) {
+    void *f = symbol(library, name);
+    if (!f) {
+        printf("missing export %s\n", name);
+        exit(1);
+    }
+    return f;
+}
+
+#define BIND(name) name##TYPE *name = (name##TYPE *)function(#name)
+
+static int find(const char *name) {
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (strcmp(VAR_NAME[i], name) == 0) return i;
+    printf("no variable %s in model_config.h\n", name);
+    exit(1);
+}
+
+static void print_values(const char *label, const double *values, size_t n) {
+    printf("%s", label);
+    for (size_t i = 0; i < n; i++) printf(" %.17g", values[i]);
+    printf("\n");
+}
+
+/* Value references of one kind, in table order (the table's order is the states' order). */
+static size_t refs_of_kind(int kind, unsigned int *refs) {
+    size_t n = 0;
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (VAR_KIND[i] == kind) refs[n++] = (unsigned int)i;
+    return n;
+}
+
+
+/* A call that must return OK (status 0 in both FMI versions), or the run stops naming it. */
+#define CHECK(call)                                                            \
+    do {                                                                       \
+        int status_ = (call);                                           \
+        if (status_ != 0) {                                               \
+            printf("call failed: %s -> status %d\n", #call, (int)status_);    \
+            exit(1);                                                           \
+        }                                                                      \
+    } while (0)
+
+#endif

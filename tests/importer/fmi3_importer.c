@@ -1,0 +1,150 @@
+/* The FMI 3.0 counterpart of fmi2_importer.c: the same Model Exchange sequence and Co-Simulation run
+ * through the FMI 3.0 API, printing the same lines (after its first), so that an FMI 3.0 binary can be
+ * compared with the native one of its own version and with the FMI 2.0 build of the same model.
+ *
+ * Usage: fmi3_importer LIBRARY INSTANTIATION_TOKEN
+ * Exit status: 0 done, 1 a call failed (the line names it), 2 usage.
+ */
+#include "fmi3Functions.h"
+#include "common.h"
+
+static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
+    (void)env;
+    fprintf(stderr, "[%d %s] %s\n", (int)status, category ? category : "", message ? message : "");
+}
+
+int main(int argc, char **argv) {
+    if (argc != 3) {
+        fprintf(stderr, "usage: %s LIBRARY INSTANTIATION_TOKEN\n", argv[0]);
+        return 2;
+    }
+    library = load_library(argv[1]);
+    if (!library) {
+        printf("cannot load %s\n", argv[1]);
+        return 1;
+    }
+    const char *token = argv[2];
+    BIND(fmi3GetVersion);
+    BIND(fmi3InstantiateModelExchange);
+    BIND(fmi3InstantiateCoSimulation);
+    BIND(fmi3FreeInstance);
+    BIND(fmi3EnterInitializationMode);
+    BIND(fmi3ExitInitializationMode);
+    BIND(fmi3UpdateDiscreteStates);
+    BIND(fmi3EnterContinuousTimeMode);
+    BIND(fmi3Terminate);
+    BIND(fmi3SetFloat64);
+    BIND(fmi3GetFloat64);
+    BIND(fmi3SetTime);
+    BIND(fmi3SetContinuousStates);
+    BIND(fmi3GetContinuousStates);
+    BIND(fmi3GetContinuousStateDerivatives);
+    BIND(fmi3GetDirectionalDerivative);
+    BIND(fmi3GetFMUState);
+    BIND(fmi3SetFMUState);
+    BIND(fmi3FreeFMUState);
+    BIND(fmi3SerializedFMUStateSize);
+    BIND(fmi3SerializeFMUState);
+    BIND(fmi3DeserializeFMUState);
+    BIND(fmi3DoStep);
+
+    printf("version %s\n", fmi3GetVersion());
+    fmi3ValueReference states[NX], derivatives[NX], outputs[NY], known[NX + NU];
+    refs_of_kind(KIND_STATE, states);
+    refs_of_kind(KIND_DERIVATIVE, derivatives);
+    refs_of_kind(KIND_OUTPUT, outputs);
+    memcpy(known, states, sizeof states);
+    known[NX] = (fmi3ValueReference)find("tau");
+    const fmi3ValueReference tau = known[NX], zeta = (fmi3ValueReference)find("zeta");
+
+    /* Model Exchange: the right-hand side and outputs at fixed states and torques. */
+    fmi3Instance me = fmi3InstantiateModelExchange("me", token, NULL, fmi3False, fmi3False, NULL, logger);
+    if (!me) {
+        printf("call failed: fmi3InstantiateModelExchange\n");
+        return 1;
+    }
+    CHECK(fmi3EnterInitializationMode(me, fmi3False, 0.0, 0.0, fmi3False, 0.0));
+    CHECK(fmi3ExitInitializationMode(me));
+    fmi3Boolean update = fmi3True, terminate = fmi3False, nominals, values, next_defined;
+    fmi3Float64 next_time;
+    while (update && !terminate)
+        CHECK(fmi3UpdateDiscreteStates(me, &update, &terminate, &nominals, &values, &next_defined, &next_time));
+    CHECK(fmi3EnterContinuousTimeMode(me));
+    for (int k = 0; k < 6; k++) {
+        double x[NX], dx[NX], y[NY], u = 0.7 * sin(1.3 * k) - 0.1 * k;
+        for (int i = 0; i < NX; i++) x[i] = 0.4 * sin(0.9 * k + 1.7 * i) * (i < 2 ? 3.0 : 2.0);
+        CHECK(fmi3SetTime(me, 0.25 * k));
+        CHECK(fmi3SetContinuousStates(me, x, NX));
+        CHECK(fmi3SetFloat64(me, &tau, 1, &u, 1));
+        CHECK(fmi3GetContinuousStateDerivatives(me, dx, NX));
+        CHECK(fmi3GetFloat64(me, outputs, NY, y, NY));
+        printf("me point %d", k);
+        print_values(" derivatives", dx, NX);
+        print_values("me outputs", y, NY);
+        for (int j = 0; j < NX + NU; j++) { /* the Jacobian column by column */
+            double seed[NX + NU] = {0}, column[NX];
+            seed[j] = 1.0;
+            CHECK(fmi3GetDirectionalDerivative(me, derivatives, NX, known, NX + NU, seed, NX + NU, column, NX));
+            printf("me jacobian column %d", j);
+            print_values("", column, NX);
+        }
+    }
+    /* FMU state: save, disturb, restore; serialize, deserialize into a new state, restore. */
+    fmi3FMUState saved = NULL, restored = NULL;
+    double x0[NX], disturbed[NX] = {9.0, -9.0, 9.0, -9.0}, back[NX];
+    CHECK(fmi3GetContinuousStates(me, x0, NX));
+    CHECK(fmi3GetFMUState(me, &saved));
+    size_t size = 0;
+    CHECK(fmi3SerializedFMUStateSize(me, saved, &size));
+    fmi3Byte *bytes = (fmi3Byte *)malloc(size);
+    CHECK(fmi3SerializeFMUState(me, saved, bytes, size));
+    CHECK(fmi3SetContinuousStates(me, disturbed, NX));
+    CHECK(fmi3SetFMUState(me, saved));
+    CHECK(fmi3GetContinuousStates(me, back, NX));
+    print_values("state restored", back, NX);
+    CHECK(fmi3SetContinuousStates(me, disturbed, NX));
+    CHECK(fmi3DeserializeFMUState(me, bytes, size, &restored));
+    CHECK(fmi3SetFMUState(me, restored));
+    CHECK(fmi3GetContinuousStates(me, back, NX));
+    print_values("state deserialized", back, NX);
+    printf("state serialized size %lu identical %d\n", (unsigned long)size, memcmp(back, x0, sizeof x0) == 0);
+    free(bytes);
+    CHECK(fmi3FreeFMUState(me, &saved));
+    CHECK(fmi3FreeFMUState(me, &restored));
+    CHECK(fmi3Terminate(me));
+    fmi3FreeInstance(me);
+
+    /* Co-Simulation: 3 s at 1 ms under a fixed torque sequence; zeta 0.2 -> 0.8 at 1.5 s. */
+    fmi3Instance cs = fmi3InstantiateCoSimulation("cs", token, NULL, fmi3False, fmi3False, fmi3False, fmi3False, NULL,
+                                                  0, NULL, logger, NULL);
+    if (!cs) {
+        printf("call failed: fmi3InstantiateCoSimulation\n");
+        return 1;
+    }
+    CHECK(fmi3EnterInitializationMode(cs, fmi3False, 0.0, 0.0, fmi3True, 3.0));
+    CHECK(fmi3ExitInitializationMode(cs));
+    const double h = 1e-3;
+    for (int k = 0; k < 3000; k++) {
+        double u = 0.5 * sin(0.01 * k) + (k >= 500 ? 0.2 : 0.0) - (k >= 2200 ? 0.6 : 0.0);
+        fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
+        fmi3Float64 last = 0.0;
+        if (k == 1500) {
+            double z = 0.8;
+            CHECK(fmi3SetFloat64(cs, &zeta, 1, &z, 1));
+        }
+        CHECK(fmi3SetFloat64(cs, &tau, 1, &u, 1));
+        CHECK(fmi3DoStep(cs, k * h, h, fmi3True, &event, &stop, &early, &last));
+        if (k % 100 == 99) {
+            double y[NY], x[NX];
+            CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+            CHECK(fmi3GetFloat64(cs, states, NX, x, NX));
+            printf("cs step %d", k + 1);
+            print_values(" outputs", y, NY);
+            print_values("cs states", x, NX);
+        }
+    }
+    CHECK(fmi3Terminate(cs));
+    fmi3FreeInstance(cs);
+    printf("done\n");
+    return 0;
+}
