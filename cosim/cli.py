@@ -164,6 +164,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise UsageError(f"--substeps: {args.substeps} is out of range; allowed: an integer from 1 to {MAX_SUBSTEPS}")
     if args.solver == "cvode" and args.substeps is not None:
         raise UsageError("--substeps: means nothing with --solver cvode (CVode chooses its steps); allowed: with rk4")
+    if args.log_parameters and args.compiled_controller:
+        raise UsageError("--log-parameters: the compiled controller keeps the FNN's parameters in C; allowed: without "
+                         "--compiled-controller")
     if args.log_parameters and not args.controller.endswith("-fnn"):
         raise UsageError(f"--log-parameters: {args.controller} has no FNN whose parameters could be logged; allowed: "
                          "with pd-fnn or pid-fnn")
@@ -180,7 +183,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     stop = _StopFlag().install()
     try:
         result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps, solver=args.solver,
-                     log_parameters=args.log_parameters, stop_requested=stop)
+                     log_parameters=args.log_parameters, stop_requested=stop,
+                     compiled_controller=args.compiled_controller)
     finally:
         stop.restore()
     write_run(out, result, fmu_path)
@@ -386,6 +390,9 @@ def _simulate_seeds(args, scenario, out) -> int:
 
     if args.mode != "cs":
         raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
+    if args.compiled_controller:
+        raise UsageError("--compiled-controller: a batch over --seeds has its own vectorized controller; allowed: "
+                         "one run at a time")
     if args.log_parameters:
         raise UsageError("--seeds does not log the FNN's parameters; run seeds one at a time for that")
     seeds = _parse_seeds(args.seeds)
@@ -451,6 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--solver", choices=("rk4", "cvode"),
                           help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
     simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
+    simulate.add_argument("--compiled-controller", action="store_true",
+                          help="step the controller as C generated from its symbolic definition (same numbers, faster)")
     simulate.add_argument("--seeds", metavar="LIST",
                           help="run one batch over these noise seeds (e.g. 0-63 or 1,2,5); writes FILE_seed<N>.csv")
     simulate.set_defaults(handler=_cmd_simulate)

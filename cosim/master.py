@@ -140,7 +140,8 @@ def _parameter_columns(fnn) -> tuple[str, ...]:
 
 
 def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: int = 1, solver: str = "rk4",
-        log_parameters: bool = False, progress=None, stop_requested=lambda: False) -> RunResult:
+        log_parameters: bool = False, progress=None, stop_requested=lambda: False,
+        compiled_controller: bool = False) -> RunResult:
     """Run one scenario with one controller kind against the FMU.
 
     Parameters
@@ -160,6 +161,8 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
         ``progress(fraction)`` called about a hundred times.
     stop_requested : callable, optional
         Polled every step; when true the run stops and is marked interrupted.
+    compiled_controller : bool, optional
+        Step the controller as C generated from `controller.symbolic` (opt-in; the same numbers).
 
     Returns
     -------
@@ -168,7 +171,12 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     """
     started = _time.perf_counter()
     config = scenario.controller_config(kind)
-    controller = make_controller(config)
+    if compiled_controller:  # the same step compiled from controller.symbolic: the same doubles, faster
+        from .compiled_controller import CompiledController
+
+        controller = CompiledController(config)
+    else:
+        controller = make_controller(config)
     fnn = controller.fnn
     leading = result_columns(scenario)
     columns = leading + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())

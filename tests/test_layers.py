@@ -1,4 +1,5 @@
-"""The layers import downwards only: plant_model, controller <- fmu <- cosim core <- cosim.apps."""
+"""The layers import downwards only: plant_model, controller <- fmu <- cosim core <- cosim.apps (and the two
+lowest know nothing of each other)."""
 
 import ast
 from pathlib import Path
@@ -8,7 +9,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 # package -> the top-level names it must never import
 FORBIDDEN = {"plant_model": ("fmu", "cosim", "controller"), "controller": ("fmu", "cosim", "plant_model"),
-             "fmu": ("cosim", "controller")}
+             "fmu": ("cosim",)}  # fmu packages what the two lowest layers define: it may import both
 
 
 def imported_modules(path: Path, root: Path = ROOT) -> set[str]:

@@ -16,6 +16,7 @@ from cosim.master import run
 from cosim.scenario import load_scenario
 
 CASES = [("nominal", "pid-fnn", {}), ("nominal", "pd-fnn", {}), ("nominal", "pid", {}), ("nominal", "pd", {}),
+         ("noisy", "pid-fnn", {}),  # derivative spikes: where a one-ulp difference (CasADi's x**3) showed
          ("damping-steps", "pid-fnn", {}),
          ("nominal", "pid-fnn", {"width_law": "per-set", "learning_dead_zone": 0.01, "derivative_time_constant": 0.01}),
          ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0})]
@@ -86,3 +87,24 @@ def test_generated_c_equals_the_python_controller(fmu_path, tmp_path):
         expected = python.step(r, m, 1e-3)
         worst = max(worst, max(abs(a - o[0]) for a, o in zip(expected, outputs)))
     assert worst <= 1e-12
+
+
+@pytest.mark.parametrize("scenario, kind", [("noisy", "pid-fnn"), ("damping-steps", "pd-fnn"), ("nominal", "pid")])
+def test_simulate_with_the_compiled_controller_writes_the_same_bytes(fmu_path, tmp_path, scenario, kind):
+    """The compiled step in the master: the same CSV to the byte, even in the chaotic noisy loop."""
+    from cosim.cli import main
+
+    paths = {}
+    for compiled in (False, True):
+        paths[compiled] = tmp_path / f"{compiled}.csv"
+        assert main(["simulate", "--scenario", scenario, "--controller", kind, "--out", str(paths[compiled]),
+                     "--fmu", str(fmu_path)] + (["--compiled-controller"] if compiled else [])) == 0
+    assert paths[True].read_bytes() == paths[False].read_bytes()
+
+
+def test_the_compiled_controller_refuses_what_it_cannot_do(fmu_path, tmp_path, capsys):
+    from cosim.cli import main
+
+    assert main(["simulate", "--scenario", "nominal", "--controller", "pid-fnn", "--out", str(tmp_path / "r.csv"),
+                 "--fmu", str(fmu_path), "--compiled-controller", "--log-parameters"]) == 2
+    assert "--log-parameters: the compiled controller" in capsys.readouterr().err

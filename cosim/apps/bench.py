@@ -282,6 +282,9 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     rows["(a) ME master, RK4 over the FMU"] = t / steps
     t, cs = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs"), repeats)
     rows["(b) CS master, fmi2DoStep"] = t / steps
+    run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True)  # built once, outside the timing
+    t, _ = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True), repeats)
+    rows["(b2) CS master with the compiled controller (--compiled-controller)"] = t / steps
     t, _ = _best(_controller_alone(steps), repeats)
     rows["(c) controller step alone"] = t / steps
     t, _ = _best(_numpy_controller_alone(steps), 1)
@@ -330,6 +333,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         simulate = [sys.executable, "-m", "cosim.cli", "simulate", "--scenario", "nominal", "--controller", "pid-fnn",
                     "--out", str(out), "--fmu", str(fmu_path)]
         simulate_process = _process(simulate, repeats, env)
+        compiled_process = _process(simulate + ["--compiled-controller"], repeats, env)
         one_step = Path(d) / "one.toml"
         one_step.write_text("[simulation]\nstop_time = 0.001\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n")
         startup = _process([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", str(one_step), "--controller",
@@ -348,6 +352,8 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     print("| --- | --- | --- |", file=stream)
     print(f"| `spherebot simulate --scenario nominal --controller pid-fnn` | {simulate_process:.3f} | "
           f"{simulate_process / numpy_process:.3f} of the NumPy process |", file=stream)
+    print(f"| the same with `--compiled-controller` | {compiled_process:.3f} | {compiled_process / numpy_process:.3f} "
+          f"of the NumPy process, {compiled_process / fmpy_process:.3f} of the FMPy loop |", file=stream)
     print(f"| `python -m cosim.apps.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
     print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)
@@ -373,6 +379,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
           f"compiled {best[1]:.12f} rad/s", file=stream)
     return {"per_step": rows, "batch_speedup": single / batched, "simulate_process": simulate_process,
             "numpy_process": numpy_process, "fmpy_process": fmpy_process, "sweep_128": sweep_128,
+            "compiled_process": compiled_process,
             "one_batch_128": one_batch, "sweep_big": big,
             "startup": startup, "overhead": overhead, "final_omega": (me.rows[-1][2], cs.rows[-1][2], casadi_omega,
                                                                       best[1])}
