@@ -31,7 +31,8 @@ import numpy as np
 from controller.batch import BatchController
 
 from .errors import ConfigurationError, FMIStatusError
-from .master import COLUMNS, OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, result_columns, signal_power
+from .master import (COLUMNS, OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, reference_samples,
+                     result_columns, signal_power)
 from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_fmu
 from .scenario import Scenario
@@ -98,15 +99,13 @@ def _signal_powers(scenarios, kind, fmu_path) -> list[float | None]:
     wanted = [s.snr_db is not None and s.noise_snr_of == "signal" for s in scenarios]
     if not any(wanted):
         return [None] * len(scenarios)
-    quiet = {}  # the noise-free scenario's description -> its index in the noise-free batch
-    for s, w in zip(scenarios, wanted):
-        if w:
-            quiet.setdefault(json.dumps(s.without_noise().to_dict(), sort_keys=True), s.without_noise())
-    keys = list(quiet)
-    results = run_batch([quiet[k] for k in keys], kind, fmu_path)
-    by_key = {key: signal_power(r) for key, r in zip(keys, results)}
-    return [by_key[json.dumps(s.without_noise().to_dict(), sort_keys=True)] if w else None
-            for s, w in zip(scenarios, wanted)]
+    keys = [json.dumps(s.without_noise().to_dict(), sort_keys=True) if w else None for s, w in zip(scenarios, wanted)]
+    quiet = {}  # each distinct noise-free scenario once
+    for s, key in zip(scenarios, keys):
+        if key is not None:
+            quiet.setdefault(key, s.without_noise())
+    powers = dict(zip(quiet, map(signal_power, run_batch(list(quiet.values()), kind, fmu_path))))
+    return [powers[key] if key is not None else None for key in keys]
 
 
 def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> list[RunResult]:
@@ -122,10 +121,8 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     times = [k * h for k in range(n_steps + 1)]
     time_column = np.array(times)
     reference = np.empty((n_steps + 1, n))
-    for i, s in enumerate(scenarios):  # the value of the last step at or before t (as schedule_value)
-        starts = np.array([t for t, _ in s.reference]) - 1e-12
-        values = np.array([v for _, v in s.reference])
-        reference[:, i] = values[np.searchsorted(starts, time_column, side="right") - 1]
+    for i, s in enumerate(scenarios):
+        reference[:, i] = reference_samples(s.reference, h, n_steps)
     powers = _signal_powers(scenarios, kind, fmu_path)
     sigmas = [noise_std(s, powers[i]) for i, s in enumerate(scenarios)]
     noise = np.zeros((n_steps + 1, n))  # on the measurement
@@ -141,9 +138,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             damping.setdefault(int(round(t / h)), []).append((i, z))
 
     plants = []
-    from .plant_fmu import _verified
-
-    unpacked = check_fmu(fmu_path, "cs", probe=not _verified(fmu_path))  # once; every instance loads its library
+    unpacked = check_fmu(fmu_path, "cs")  # read, checked and unpacked once; every instance loads the same library
     try:
         for s in scenarios:
             plant = PlantFMU(fmu_path, "cs", unpacked=unpacked)

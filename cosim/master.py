@@ -82,16 +82,13 @@ def schedule_value(schedule, t: float, default: float) -> float:
     return value
 
 
-def reference_samples(schedule, h: float, n_steps: int) -> list[float]:
-    """`schedule_value` at every sampling instant k h, k = 0 ... n_steps, in one pass (not a search per step)."""
-    values, index, current = [], 0, schedule[0][1]
-    for k in range(n_steps + 1):
-        t = k * h
-        while index < len(schedule) and schedule[index][0] <= t + _EVENT_TOLERANCE:
-            current = schedule[index][1]
-            index += 1
-        values.append(current)
-    return values
+def reference_samples(schedule, h: float, n_steps: int) -> np.ndarray:
+    """`schedule_value` at every sampling instant k h, k = 0 ... n_steps (the first value before the first
+    time), with its comparison t_i <= k h + tolerance, vectorized: one search for all instants."""
+    times = np.array([t for t, _ in schedule])
+    values = np.array([v for _, v in schedule])
+    instants = np.arange(n_steps + 1) * h + _EVENT_TOLERANCE
+    return values[np.maximum(np.searchsorted(times, instants, side="right") - 1, 0)]
 
 
 ROW_BYTES_PER_COLUMN = 32  # a float object and its slot in the row's tuple, in CPython [B]
@@ -195,7 +192,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     samples = noise_samples(scenario, result.noise_std).tolist() if result.noise_std else None
     noise = samples if scenario.noise_where == "measurement" else None
     torque_noise = samples if scenario.noise_where == "torque" else None
-    torque_noise_column = len(leading) > len(COLUMNS) + len(STATE_COLUMNS)
+    torque_noise_column = TORQUE_NOISE_COLUMNS[0] in leading  # even if the noise came out zero
     rows = result.rows
     report_every = max(1, min(n_steps // 100, 100))  # progress and interrupts: every <= 100 steps
     if (mode == "me" and substeps > 10) or solver == "cvode":  # slow steps: look for Ctrl-C after each one
@@ -204,7 +201,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     start_values = dict(scenario.plant)
     start_values.update(scenario.initial)
     # The reference at every sampling instant, from the schedule once (not searched per step).
-    reference_at = reference_samples(reference, h, n_steps)
+    reference_at = reference_samples(reference, h, n_steps).tolist()
     step_controller = controller.step
     append = rows.append
     isfinite = math.isfinite

@@ -42,18 +42,26 @@ def segment_metrics(time, reference, omega, start, end, omega_before=0.0) -> dic
     if change == 0:
         return {**result, "rise_time": math.nan, "overshoot": 0.0, "settling_time": 0.0}
     progress = (w - omega_before) / change  # 0 at the old value, 1 at the target
-    reached10 = np.flatnonzero(progress >= 0.1)
-    reached90 = np.flatnonzero(progress >= 0.9)
-    result["rise_time"] = float(t[reached90[0]] - t[reached10[0]]) if len(reached90) else math.nan
+    result["rise_time"] = _rise_time(t, progress)
     result["overshoot"] = float(max(0.0, np.max(progress) - 1.0) * 100.0)
-    outside = np.flatnonzero(np.abs(e) > SETTLING_BAND * abs(change))
-    if len(outside) == 0:
-        result["settling_time"] = 0.0
-    elif outside[-1] == len(w) - 1:
-        result["settling_time"] = math.nan
-    else:
-        result["settling_time"] = float(t[outside[-1] + 1])
+    result["settling_time"] = _settling_time(t, np.abs(e) > SETTLING_BAND * abs(change))
     return result
+
+
+def _rise_time(t, progress) -> float:
+    """From the first crossing of 10 % of the step to the first of 90 % [s]; NaN if 90 % is never reached."""
+    reached10, reached90 = np.flatnonzero(progress >= 0.1), np.flatnonzero(progress >= 0.9)
+    return float(t[reached90[0]] - t[reached10[0]]) if len(reached90) else math.nan
+
+
+def _settling_time(t, outside_band) -> float:
+    """Time after which the signal stays in its band [s]: 0 if never outside, NaN if outside at the end."""
+    outside = np.flatnonzero(outside_band)
+    if len(outside) == 0:
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return math.nan
+    return float(t[outside[-1] + 1])
 
 
 def run_metrics(time, reference, omega) -> list[dict[str, float]]:
@@ -115,16 +123,8 @@ def noise_segment_metrics(time, reference, omega, tau, start, end, reference_bef
     if change == 0:
         return {**result, "rise_time_ma": math.nan, "settling_time_ma": 0.0}
     average = moving_average(w, max(1, int(round(MOVING_AVERAGE_WINDOW / h))))
-    progress = (average - reference_before) / change
-    reached10, reached90 = np.flatnonzero(progress >= 0.1), np.flatnonzero(progress >= 0.9)
-    result["rise_time_ma"] = float(t[reached90[0]] - t[reached10[0]]) if len(reached90) else math.nan
-    outside = np.flatnonzero(np.abs(target - average) > NOISE_SETTLING_BAND * abs(change))
-    if len(outside) == 0:
-        result["settling_time_ma"] = 0.0
-    elif outside[-1] == len(w) - 1:
-        result["settling_time_ma"] = math.nan
-    else:
-        result["settling_time_ma"] = float(t[outside[-1] + 1])
+    result["rise_time_ma"] = _rise_time(t, (average - reference_before) / change)
+    result["settling_time_ma"] = _settling_time(t, np.abs(target - average) > NOISE_SETTLING_BAND * abs(change))
     return result
 
 

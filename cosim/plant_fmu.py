@@ -77,7 +77,7 @@ def unpack_fmu(path: Path) -> str:
     return folder
 
 
-def _verified(path: Path) -> bool:
+def served_verified(path: Path) -> bool:
     """True for an FMU that `fmu.build_fmu` served from its cache after checking its hash in this process."""
     from fmu.build import verified_fmus
 
@@ -87,12 +87,13 @@ def _verified(path: Path) -> bool:
         return False
 
 
-def check_fmu(path, mode: str = "cs", probe: bool = True) -> tuple:
-    """(model_description, folder): the FMU checked as `PlantFMU` checks it, and unpacked once."""
+def check_fmu(path, mode: str = "cs") -> tuple:
+    """(model_description, folder): the FMU checked as `PlantFMU` checks it, and unpacked once. Its binary is
+    tried in a child process first, unless it is a cache entry whose seal was checked (`served_verified`)."""
     md = _read_model_description(Path(path))
     check_model_description(md, Path(path), mode)
     folder = unpack_fmu(Path(path))
-    if probe:
+    if not served_verified(Path(path)):
         try:
             probe_binary(md, folder, Path(path))
         except FMUError:
@@ -236,7 +237,7 @@ class PlantFMU:
             check_model_description(md, self.path, mode)
             self._unzipdir, self._owns_unzipdir = unpacked[1], False
         else:
-            md, self._unzipdir = check_fmu(self.path, mode, probe=not _verified(self.path))
+            md, self._unzipdir = check_fmu(self.path, mode)
             self._owns_unzipdir = True
         interface = md.modelExchange if mode == "me" else md.coSimulation
         self.model_description = md

@@ -108,9 +108,7 @@ def atomic_write(path, data) -> None:
 
 def csv_bytes(columns, rows) -> bytes:
     """CSV text; floats as repr, the shortest string that reads back to the same double."""
-    lines = [",".join(columns)]
-    lines.extend(",".join(map(repr, row)) for row in rows)
-    return ("\n".join(lines) + "\n").encode()
+    return b"".join(_csv_chunks(columns, rows))
 
 
 def _csv_chunks(columns, rows, lines_per_chunk: int = 10_000):

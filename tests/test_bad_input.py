@@ -426,7 +426,7 @@ def test_reference_samples_equal_the_schedule_everywhere():
         schedule = [(t, rng.uniform(-2, 2)) for t in times]
         h = rng.choice([0.001, 0.01, 0.003])
         n = int(2 / h)
-        assert reference_samples(schedule, h, n) == [schedule_value(schedule, k * h, schedule[0][1])
+        assert reference_samples(schedule, h, n).tolist() == [schedule_value(schedule, k * h, schedule[0][1])
                                                      for k in range(n + 1)]
 
 

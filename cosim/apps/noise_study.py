@@ -119,6 +119,12 @@ def _censored(ms, name, k, base):
     return value
 
 
+def _known_interval(values) -> tuple[float, float]:
+    """Mean and 95 % half-width of the values that are not NaN (NaN, NaN when there are none)."""
+    known = [v for v in values if not math.isnan(v)]
+    return mean_interval(known) if known else (math.nan, math.nan)
+
+
 def compare_runs(pid_runs, fnn_runs, spans) -> dict:
     """Seed-paired comparison of PID + FNN against PID.
 
@@ -135,12 +141,9 @@ def compare_runs(pid_runs, fnn_runs, spans) -> dict:
             fnn = [_censored(ms, name, k, spans) for ms in fnn_runs]
             diff = [b - a for a, b in zip(pid, fnn)]
             valid = [d for d in diff if not math.isnan(d)]
-            d_mean, d_half = mean_interval(valid) if valid else (math.nan, math.nan)
+            d_mean, d_half = _known_interval(diff)
             smaller = bool(valid) and len(valid) == len(diff) and d_mean + d_half < 0
-            rows.append({"pid": mean_interval([v for v in pid if not math.isnan(v)]) if any(
-                not math.isnan(v) for v in pid) else (math.nan, math.nan),
-                "fnn": mean_interval([v for v in fnn if not math.isnan(v)]) if any(
-                    not math.isnan(v) for v in fnn) else (math.nan, math.nan),
+            rows.append({"pid": _known_interval(pid), "fnn": _known_interval(fnn),
                 "difference": (d_mean, d_half), "smaller": smaller,
                 "pid_settled": sum(not math.isnan(ms[k][name]) for ms in pid_runs),
                 "fnn_settled": sum(not math.isnan(ms[k][name]) for ms in fnn_runs)})

@@ -240,8 +240,6 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
 
 def _noise_note(results) -> str:
     """What the measurement noise does to the torque, from the noisy runs themselves."""
-    import math
-
     pid, fnn = results[("noisy", "pid")], results[("noisy", "pid-fnn")]
     if pid.scenario.noise_where == "torque":
         parts = [f"{name}: RMS torque {math.sqrt(float(np.mean(r.array('tau') ** 2))):.3g} N.m"
