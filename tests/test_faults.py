@@ -178,3 +178,40 @@ def test_sidecars_are_strict_json_even_with_non_finite_values(fmu_path, tmp_path
     text = (tmp_path / "r.json").read_text()
     meta = json.loads(text, parse_constant=lambda c: pytest.fail(f"not strict JSON: {c}"))
     assert meta["theorem1"]["max_abs_tau_rate"] == "inf"
+
+
+SMALL_STUDY = """
+[study]
+scenario = "short.toml"
+controller = "pid-fnn"
+[grid]
+"plant.zeta" = [0.2, 0.5]
+[random]
+draws = 20
+seed = 3
+"noise.seed" = { integers = [0, 99] }
+"""
+
+
+@pytest.mark.parametrize("command", ["sweep", "study noise", "reproduce"])
+def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, command):
+    """A terminal's Ctrl-C signals the whole process group, worker processes included: exit 130, no
+    traceback from any of them, no temporary file left."""
+    import os
+
+    (tmp_path / "short.toml").write_text("[simulation]\nstop_time = 4.0\nstep = 0.001\n[reference]\n"
+                                         "steps = [[0.0, 1.0]]\n")
+    (tmp_path / "study.toml").write_text(SMALL_STUDY)
+    out = tmp_path / "out"
+    args = {"sweep": ["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--workers", "2", "--chunk", "2"],
+            "study noise": ["study", "noise", "--seeds", "32", "--workers", "2", "--out", str(out)],
+            "reproduce": ["reproduce", "--out", str(out)]}[command]
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *args, "--fmu", str(fmu_path)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(4.0)  # the workers are up and busy
+    assert proc.poll() is None, proc.communicate()[1]
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    assert not [p for p in out.rglob("*") if ".partial" in p.name] if out.exists() else True

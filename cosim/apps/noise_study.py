@@ -82,8 +82,9 @@ def _chunk_metrics(chunk, kind, fmu_path):
 
 def _run_all(jobs, kind, fmu_path, progress, workers):
     """Every job (key, scenario) in lockstep batches of BATCH_SIZE, spread over `workers` processes."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    import multiprocessing
+    from concurrent.futures import as_completed
+
+    from .processes import spawn_pool, stop_pool
 
     chunks = [jobs[k:k + BATCH_SIZE] for k in range(0, len(jobs), BATCH_SIZE)]
     out, done = {}, 0
@@ -94,8 +95,7 @@ def _run_all(jobs, kind, fmu_path, progress, workers):
             if progress:
                 progress(done, len(jobs))
         return out
-    # spawn: a clean interpreter per worker, no inherited FMU instances or signal handlers
-    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    pool = spawn_pool(workers)
     try:
         futures = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
         for future in as_completed(futures):
@@ -104,9 +104,7 @@ def _run_all(jobs, kind, fmu_path, progress, workers):
             if progress:
                 progress(done, len(jobs))
     except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in list(getattr(pool, "_processes", {}).values()):
-            process.terminate()
+        stop_pool(pool)
         raise
     pool.shutdown()
     return out

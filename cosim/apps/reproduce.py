@@ -16,6 +16,7 @@ from ..metrics import (METRIC_NAMES, MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, 
 from ..results import atomic_write, csv_bytes, write_run
 from ..scenario import load_scenario
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
+from .processes import spawn_pool, stop_pool
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
@@ -190,10 +191,7 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     progress = _Progress(len(PAPER_RUNS), stream)
     pool = seeds = ours = None
     if (os.cpu_count() or 1) >= 2:  # the seed batches, then our figures, on another core while this one works
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
+        pool = spawn_pool(2)
         seeds = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
     try:
         results, metrics, takeover = _runs(out, fmu_path, mode, profile, progress, stop_requested)
@@ -213,14 +211,17 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
                   flush=True)
             noise = seeds.result() if seeds is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
         except Exception:
-            if stop_requested():  # the signal reached the worker too
+            if stop_requested():  # a SIGTERM to the process group reached the worker too
                 raise KeyboardInterrupt from None
             raise
         if stop_requested():
             raise KeyboardInterrupt
-    finally:
+    except BaseException:  # interrupted or failed: the worker's figures and seeds are not waited for
         if pool is not None:
-            pool.shutdown(cancel_futures=True)
+            stop_pool(pool)
+        raise
+    if pool is not None:
+        pool.shutdown()
     atomic_write(out / "noisy_seeds_metrics.csv", csv_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
                                                             noise["rows"]).replace(b"'", b""))
     nominal = load_scenario("nominal")

@@ -422,6 +422,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     from dask.distributed import Client, LocalCluster, as_completed
 
     from ..results import atomic_write
+    from .processes import children_deaf_to_ctrl_c
     from .progress import Progress
 
     stream = stream or sys.stderr
@@ -433,24 +434,25 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     if not todo:
         print(summary, file=stream)
     fmu_bytes = Path(fmu_path).read_bytes()
-    cluster = None
+    cluster = client = None
     interrupted = False
     if todo:
-        if scheduler:
-            try:
-                client = Client(scheduler, timeout=10)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ConfigurationError(f"--scheduler: cannot reach {scheduler} within 10 s ({type(exc).__name__}: "
-                                         f"{str(exc).splitlines()[0] if str(exc) else 'no answer'}); start one with "
-                                         "'dask scheduler', or leave --scheduler out for a LocalCluster") from None
-        else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            client = Client(cluster)
-        print(summary, file=stream)  # after the cluster answered: an unreachable one is one line of error
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
-        chunks = plan_chunks(study, todo, n_workers, chunk)
         try:
+            if scheduler:
+                try:
+                    client = Client(scheduler, timeout=10)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise ConfigurationError(f"--scheduler: cannot reach {scheduler} within 10 s ({type(exc).__name__}: "
+                                             f"{str(exc).splitlines()[0] if str(exc) else 'no answer'}); start one "
+                                             "with 'dask scheduler', or leave --scheduler out for a LocalCluster") from None
+            else:
+                with children_deaf_to_ctrl_c():  # the cluster's loop thread starts the workers, restarted ones too
+                    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                           processes=True, dashboard_address=None)
+                client = Client(cluster)
+            print(summary, file=stream)  # after the cluster answered: an unreachable one is one line of error
+            n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
+            chunks = plan_chunks(study, todo, n_workers, chunk)
             shared = client.scatter(fmu_bytes, broadcast=True)
             # each task carries the study without its case list: n tasks x n cases would grow with n squared
             light = Study(study.path, study.base_data, study.base_name, study.base_source, study.controller,
@@ -477,9 +479,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             interrupted = True
         finally:
             try:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+                _shut_down(client, cluster)
             except KeyboardInterrupt:
                 interrupted = True
     rows = [json.loads(p.read_text()) for p in sorted((out / "cases").glob("*.json")) if _readable_case(p)]
@@ -494,6 +494,36 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     failed = sum(bool(r.get("failed")) for r in rows)
     return {"cases": len(study.cases), "done": len(rows), "interrupted": interrupted, "figure": figure,
             "failed": failed}
+
+
+def _quiet_distributed_logs():
+    """On a worker at shutdown: its heartbeat may race the closing scheduler and log a traceback."""
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+
+
+def _shut_down(client, cluster) -> None:
+    """Close the client, and the LocalCluster if this sweep started it, without Dask's shutdown chatter:
+    what went wrong during the sweep is in the case files, and a remote cluster's workers are left as they are."""
+    import logging
+
+    if client is None:
+        return
+    log = logging.getLogger("distributed")
+    level = log.level
+    try:
+        if cluster is not None:
+            log.setLevel(logging.CRITICAL + 1)
+            try:
+                client.run(_quiet_distributed_logs, on_error="ignore")
+            except Exception:  # a worker already gone: nothing of it to quiet
+                pass
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    finally:
+        log.setLevel(level)
 
 
 def _readable_case(path: Path) -> bool:

@@ -1,0 +1,68 @@
+"""Worker processes for the applications: spawned clean, deaf to a terminal's Ctrl-C, stopped at once.
+
+Ctrl-C on a terminal signals the whole foreground process group. Workers that took it too would
+each print a traceback and die mid-task; instead they start with SIGINT blocked (the signal mask
+survives fork and exec), and the application's own process, which alone takes the Ctrl-C, stops
+them and keeps what is finished.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing.context
+import signal
+
+
+@contextlib.contextmanager
+def children_deaf_to_ctrl_c():
+    """Threads and processes started in here begin with SIGINT blocked; a Ctrl-C that came meanwhile
+    reaches this process when the block is lifted."""
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: no process groups to signal
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()  # started later, it would unblock SIGINT in the thread that starts it
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+class _DeafSpawnProcess(multiprocessing.context.SpawnProcess):
+    def start(self):
+        with children_deaf_to_ctrl_c():
+            super().start()
+
+
+class _DeafSpawnContext(multiprocessing.context.SpawnContext):
+    Process = _DeafSpawnProcess
+
+
+def _exit_on_terminate(signum, frame):
+    raise SystemExit(128 + signum)  # unwinds: a figure half-saved removes its temporary file
+
+
+def _worker_start():
+    signal.signal(signal.SIGTERM, _exit_on_terminate)
+
+
+def spawn_pool(workers: int):
+    """A process pool of clean interpreters (no inherited FMU instances or signal handlers), deaf to Ctrl-C."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(workers, mp_context=_DeafSpawnContext(), initializer=_worker_start)
+
+
+def stop_pool(pool) -> None:
+    """Stop a pool at once: queued work cancelled, running workers terminated (they hear no Ctrl-C)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+        if process.is_alive():  # stuck in a C call that does not return to Python
+            process.kill()
