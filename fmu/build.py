@@ -1,4 +1,4 @@
-"""Build SphericalRobot.fmu: generate the C, compile it, package it; cached by content hash."""
+"""Build an FMU (SphericalRobot.fmu, FNNController.fmu): generate the C, compile it, package it; cached by content hash."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import BuildError
-from .variables import MODEL_NAME
+from .models import PLANT, Model
 
 __all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "PLATFORMS", "cache_directory", "build_fmu",
            "compile_with_zig", "fmu_key", "parse_platforms"]
 
-FMU_FILENAME = f"{MODEL_NAME}.fmu"
+FMU_FILENAME = PLANT.fmu_filename
 CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden")
 SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
                   "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
@@ -100,25 +100,25 @@ def _casadi_version() -> str:
     return installed_version("casadi")
 
 
-def _python_sources() -> list[tuple[str, Path]]:
+def _python_sources(model: Model = PLANT) -> list[tuple[str, Path]]:
     """The model's and the build's Python sources: (name, path)."""
     sources = []
-    for package in ("plant_model", "fmu"):
+    for package in (*model.packages, "fmu"):
         for path in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
             if path.name.endswith(".py"):
                 sources.append((f"{package}/{path.name}", Path(str(path))))
     return sources
 
 
-def _input_paths(standard: Standard) -> list[Path]:
+def _input_paths(standard: Standard, model: Model = PLANT) -> list[Path]:
     """Every file a build reads, for the fingerprint."""
-    return ([path for _, path in _python_sources()]
+    return ([path for _, path in _python_sources(model)]
             + [Path(str(resources.files("fmu").joinpath(f"c/{name}"))) for name in standard.c_sources]
             + [_fmi_header_dir() / name for name in standard.headers])
 
 
-def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2]) -> _Inputs:
-    sources = [(name, path.read_bytes()) for name, path in _python_sources()]
+def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2], model: Model = PLANT) -> _Inputs:
+    sources = [(name, path.read_bytes()) for name, path in _python_sources(model)]
     wrapper = b"".join(resources.files("fmu").joinpath(f"c/{name}").read_bytes() for name in standard.c_sources)
     headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in standard.headers)
     return _Inputs(tuple(sources), wrapper, headers, _casadi_version(), flags)
@@ -137,10 +137,11 @@ def _compiler_identity() -> str:
     return f"{compiler}\0{version}"
 
 
-def _content_key(flags: tuple[str, ...], standard: Standard) -> str:
-    """SHA-256 over the sources' contents, the FMI headers, CasADi's version, the compiler and the flags."""
-    inputs = _inputs(flags, standard)
-    h = hashlib.sha256()
+def _content_key(flags: tuple[str, ...], standard: Standard, model: Model = PLANT) -> str:
+    """SHA-256 over the model's name, the sources' contents, the FMI headers, CasADi's version, the compiler
+    and the flags."""
+    inputs = _inputs(flags, standard, model)
+    h = hashlib.sha256(model.name.encode() + b"\0")
     for name, data in inputs.python_sources + inputs.headers:
         h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
     h.update(hashlib.sha256(inputs.wrapper).digest())
@@ -149,18 +150,18 @@ def _content_key(flags: tuple[str, ...], standard: Standard) -> str:
     return h.hexdigest()
 
 
-def _fingerprint(flags: tuple[str, ...], standard: Standard) -> str:
+def _fingerprint(flags: tuple[str, ...], standard: Standard, model: Model = PLANT) -> str:
     """Cheap: every input file's path, size and modification time, the compiler's, CasADi's version, the flags."""
-    h = hashlib.sha256()
+    h = hashlib.sha256(model.name.encode() + b"\0")
     compiler = os.path.realpath(_compiler())
-    for path in [*_input_paths(standard), Path(compiler)]:
+    for path in [*_input_paths(standard, model), Path(compiler)]:
         st = path.stat()
         h.update(f"{path}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     h.update(_casadi_version().encode() + b"\0" + " ".join(flags).encode() + b"\0" + str(standard.version).encode())
     return h.hexdigest()
 
 
-def fmu_key(sanitize: bool = False, fmi_version: int = 2) -> str:
+def fmu_key(sanitize: bool = False, fmi_version: int = 2, model: Model = PLANT) -> str:
     """The build's SHA-256 key (`_content_key`), remembered per fingerprint in the cache.
 
     A run with unchanged inputs reads the key back instead of hashing every source again; any
@@ -169,16 +170,16 @@ def fmu_key(sanitize: bool = False, fmi_version: int = 2) -> str:
     """
     flags, standard = (SANITIZE_FLAGS if sanitize else CFLAGS), STANDARDS[fmi_version]
     try:
-        memo = cache_directory() / "keys" / _fingerprint(flags, standard)[:40]
+        memo = cache_directory() / "keys" / _fingerprint(flags, standard, model)[:40]
     except OSError:  # an input cannot be stat'ed: hash what can be read, and say so there
-        return _content_key(flags, standard)
+        return _content_key(flags, standard, model)
     try:
         key = memo.read_text().strip()
         if len(key) == 64 and all(c in "0123456789abcdef" for c in key):
             return key
     except OSError:
         pass
-    key = _content_key(flags, standard)
+    key = _content_key(flags, standard, model)
     try:  # best effort: a read-only cache only costs the hashing next time
         memo.parent.mkdir(parents=True, exist_ok=True)
         partial = memo.with_name(f"{memo.name}.{os.getpid()}.partial")
@@ -212,14 +213,14 @@ def _compiler() -> str:
     return compiler
 
 
-def _write_sources(src: Path, guid: str, standard: Standard) -> list[str]:
+def _write_sources(src: Path, guid: str, standard: Standard, model: Model = PLANT) -> list[str]:
     """Generate every C source and header into src; return the names importers must compile."""
     import shutil
 
     from .codegen import generate_config_header, generate_model_functions
 
-    generate_model_functions(src)
-    (src / "model_config.h").write_text(generate_config_header(guid))
+    generate_model_functions(src, model)
+    (src / "model_config.h").write_text(generate_config_header(guid, model))
     for name in standard.c_sources:
         shutil.copyfile(resources.files("fmu").joinpath(f"c/{name}"), src / name)
     for name in standard.headers:
@@ -266,7 +267,7 @@ def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
 
 
 def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...] = ("linux64",),
-           standard: Standard = STANDARDS[2]) -> None:
+           standard: Standard = STANDARDS[2], model: Model = PLANT) -> None:
     import subprocess
     import tempfile
     import zipfile
@@ -279,11 +280,11 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
         root = Path(tmp)
         src = root / "sources"
         src.mkdir()
-        source_files = _write_sources(src, guid, standard)
+        source_files = _write_sources(src, guid, standard, model)
         for platform in platforms:
             binary_dir = root / "binaries" / standard.folders[platform]
             binary_dir.mkdir(parents=True)
-            library = binary_dir / f"{MODEL_NAME}{PLATFORMS[platform][1]}"
+            library = binary_dir / f"{model.name}{PLATFORMS[platform][1]}"
             if platform != "linux64":
                 compile_with_zig(src, platform, library)
                 continue
@@ -293,10 +294,10 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
                 raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
         tool = f"spherebot-cosim {_distribution_version()} (CasADi {_casadi_version()})"
         if standard.version == 2:
-            description = model_description_xml(guid, dependency_sparsity(), tool, source_files)
+            description = model_description_xml(guid, dependency_sparsity(model), tool, source_files, model)
         else:
-            description = model_description_xml_3(guid, dependency_sparsity(), tool)
-            (src / "buildDescription.xml").write_bytes(build_description_xml(source_files))
+            description = model_description_xml_3(guid, dependency_sparsity(model), tool, model)
+            (src / "buildDescription.xml").write_bytes(build_description_xml(source_files, model))
         (root / "modelDescription.xml").write_bytes(description)
         partial = target.with_name(target.name + f".{os.getpid()}.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -358,13 +359,14 @@ def _intact(fmu: Path) -> bool:
 
 
 def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False,
-              platforms: tuple[str, ...] = ("linux64",), fmi_version: int = 2) -> Path:
-    """Return the path of a current SphericalRobot.fmu, building it only when its sources changed.
+              platforms: tuple[str, ...] = ("linux64",), fmi_version: int = 2, model: Model = PLANT) -> Path:
+    """Return the path of a current FMU of `model` (the plant's SphericalRobot.fmu unless another is given,
+    e.g. `fmu.controller_model.controller_model()`), building it only when its sources changed.
 
     Parameters
     ----------
     out_dir : path, optional
-        Copy the FMU to ``out_dir/SphericalRobot.fmu`` (created if needed). Default: the cache's path.
+        Copy the FMU to ``out_dir/<model name>.fmu`` (created if needed). Default: the cache's path.
     sanitize : bool, optional
         Build with ``-fsanitize=address,undefined`` (load it with libasan preloaded).
     rebuild : bool, optional
@@ -378,24 +380,24 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
     """
     if fmi_version not in STANDARDS:
         raise BuildError(f"FMI version {fmi_version!r} is not supported; allowed: 2, 3")
-    key = fmu_key(sanitize, fmi_version)
+    key = fmu_key(sanitize, fmi_version, model)
     extra = "".join(f"-{p}" for p in platforms if p != "linux64") + ("-fmi3" if fmi_version == 3 else "")
     if any(p != "linux64" for p in platforms):  # cross builds also depend on zig's flags
         extra += "-" + hashlib.sha256(" ".join(ZIG_FLAGS).encode()).hexdigest()[:8]
-    cached = cache_directory() / f"{MODEL_NAME}-{key[:20]}{'-asan' if sanitize else ''}{extra}" / FMU_FILENAME
+    cached = cache_directory() / f"{model.name}-{key[:20]}{'-asan' if sanitize else ''}{extra}" / model.fmu_filename
     import shutil
 
     try:
         if rebuild or not _intact(cached):  # a damaged or altered cache entry is built again, not served
             cached.parent.mkdir(parents=True, exist_ok=True)
-            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key, tuple(platforms), STANDARDS[fmi_version])
+            _build(cached, SANITIZE_FLAGS if sanitize else CFLAGS, key, tuple(platforms), STANDARDS[fmi_version], model)
             _seal(cached)
         _VERIFIED.add(str(cached.resolve()))
         if out_dir is None:
             return cached
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        target = out / FMU_FILENAME
+        target = out / model.fmu_filename
         partial = target.with_name(target.name + f".{os.getpid()}.partial")
         shutil.copyfile(cached, partial)
         os.replace(partial, target)

@@ -1,7 +1,8 @@
-"""C sources of the plant: CasADi-generated model functions and the C variable tables.
+"""C sources of a model: CasADi-generated model functions and the C variable tables.
 
-`model_functions.c` comes from CasADi's code generator; `model_config.h` is written
-from the variable table (`fmu.variables`). No physics is written in C by hand.
+`model_functions.c` comes from CasADi's code generator; `model_config.h` is written from the
+model's variable table (`fmu.variables` for the plant, `fmu.controller_model` for the
+controller). No physics and no controller is written in C by hand.
 """
 
 from __future__ import annotations
@@ -10,12 +11,12 @@ import casadi as ca
 
 from plant_model import PARAMETER_NAMES, equations
 
-from .variables import (BY_NAME, DERIVATIVES, INPUTS, MODEL_NAME, OUTPUT_NAMES, OUTPUTS, PARAMETERS, STATES,
-                        VARIABLES)
+from .variables import INPUTS, OUTPUT_NAMES, STATES
 
 __all__ = ["model_functions", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
 
-_MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE"}
+_MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
+                 "flag": "MINIMUM_FLAG"}
 
 
 def model_functions() -> dict[str, ca.Function]:
@@ -43,13 +44,14 @@ def model_functions() -> dict[str, ca.Function]:
     }
 
 
-def generate_model_functions(directory) -> list[str]:
+def generate_model_functions(directory, model=None) -> list[str]:
     """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator; return the file names."""
     import os
 
+    functions = (model.function_set() if model is not None else model_functions()).values()
     cwd = os.getcwd()
     gen = ca.CodeGenerator("model_functions.c", {"with_header": True})
-    for f in model_functions().values():
+    for f in functions:
         gen.add(f)
     try:  # CodeGenerator writes into the current directory
         os.chdir(directory)
@@ -59,22 +61,35 @@ def generate_model_functions(directory) -> list[str]:
     return ["model_functions.c", "model_functions.h"]
 
 
-def dependency_sparsity() -> dict[str, dict[str, list[str]]]:
+def dependency_sparsity(model=None) -> dict[str, dict[str, list[str]]]:
     """Structural dependencies of each derivative and output on states, inputs and parameters.
 
     Returns {unknown name: {"dynamic": [state and input names], "initial": [+ parameter names]}},
-    read from the sparsity of CasADi's Jacobian, for the ModelStructure.
+    read from the sparsity of CasADi's Jacobian, for the ModelStructure. A discrete model's outputs
+    are held memory: their dependencies are read from model_outputs over (u, p) alone, its memory
+    being no continuous state that a ModelStructure could name.
     """
-    fns = model_functions()
-    x = ca.SX.sym("x", len(STATES))
-    u = ca.SX.sym("u", len(INPUTS))
-    p = ca.SX.sym("p", len(PARAMETER_NAMES))
-    rows = ca.vertcat(fns["model_ode"](x, u, p), fns["model_outputs"](x, u, p))
-    knowns = [v.name for v in STATES] + [v.name for v in INPUTS] + list(PARAMETER_NAMES)
-    sp = ca.jacobian(rows, ca.vertcat(x, u, p)).sparsity()
-    unknowns = [v.name for v in DERIVATIVES] + [v.name for v in OUTPUTS]
+    from .models import PLANT
+
+    model = model or PLANT
+    fns = model.function_set()
+    n_p = fns["model_outputs"].size1_in(2)  # the plant's functions take its physical parameters only
+    states, inputs, parameters = model.of("state"), model.of("input"), model.of("parameter")[:n_p]
+    x = ca.SX.sym("x", model.n_states)
+    u = ca.SX.sym("u", len(inputs))
+    p = ca.SX.sym("p", len(parameters))
+    if model.discrete:
+        rows, knowns_sym = fns["model_outputs"](x, u, p), ca.vertcat(u, p)
+        knowns, dynamic_count = [v.name for v in inputs] + [v.name for v in parameters], len(inputs)
+        unknowns = [v.name for v in model.of("output")]
+    else:
+        rows = ca.vertcat(fns["model_ode"](x, u, p), fns["model_outputs"](x, u, p))
+        knowns_sym = ca.vertcat(x, u, p)
+        knowns = [v.name for v in states] + [v.name for v in inputs] + [v.name for v in parameters]
+        dynamic_count = len(states) + len(inputs)
+        unknowns = [v.name for v in model.of("derivative")] + [v.name for v in model.of("output")]
+    sp = ca.jacobian(rows, knowns_sym).sparsity()
     result = {}
-    dynamic_count = len(STATES) + len(INPUTS)
     for r, name in enumerate(unknowns):
         cols = [c for c in range(len(knowns)) if sp.has_nz(r, c)]
         result[name] = {"dynamic": [knowns[c] for c in cols if c < dynamic_count],
@@ -86,44 +101,46 @@ def _c_double(value: float) -> str:
     return repr(float(value))
 
 
-def generate_config_header(guid: str) -> str:
+def generate_config_header(guid: str, model=None) -> str:
     """model_config.h: sizes, the GUID, start values and per-variable tables, from the variable table."""
-    fns = model_functions()
+    from .models import PLANT
+
+    model = model or PLANT
+    fns = model.function_set()
     sizes = {name: max(getattr(f, name)() for f in fns.values()) for name in ("sz_arg", "sz_res", "sz_iw", "sz_w")}
-    n_rows = len(DERIVATIVES) + len(OUTPUTS)
-    n_cols = len(STATES) + len(INPUTS)
+    variables, states = model.variables, model.of("state")
+    start_x = [0.0] * model.n_states
+    for v in states:
+        start_x[v.index] = v.start or 0.0
     lines = [
-        "/* Generated by spherebot-cosim fmu/codegen.py from fmu/variables.py; do not edit. */",
-        f"/* States, in order: {', '.join(v.name for v in STATES)}. */",
+        "/* Generated by spherebot-cosim fmu/codegen.py from the model's variable table; do not edit. */",
+        f"/* States, in order: {', '.join(v.name for v in states)}. */",
         "#ifndef MODEL_CONFIG_H",
         "#define MODEL_CONFIG_H",
         "",
-        f"#define MODEL_IDENTIFIER {MODEL_NAME}",
+        f"#define MODEL_IDENTIFIER {model.name}",
         f'#define INSTANTIATION_TOKEN "{guid}"',
-        f"#define NX {len(STATES)}",
-        f"#define NU {len(INPUTS)}",
-        f"#define NP {len(PARAMETERS)}",
-        f"#define NY {len(OUTPUTS)}",
-        f"#define N_VARIABLES {len(VARIABLES)}",
-        f"#define SOLVER_STEP_INDEX {BY_NAME['solver_step'].index}",
-        f"#define SOLVER_TOLERANCE_INDEX {BY_NAME['solver_tolerance'].index}",
-        f"#define JAC_ROWS {n_rows}",
-        f"#define JAC_COLS {n_cols}",
+        f"#define NX {model.n_states}",
+        f"#define NU {len(model.of('input'))}",
+        f"#define NP {len(model.of('parameter'))}",
+        f"#define NY {len(model.of('output'))}",
+        f"#define N_VARIABLES {len(variables)}",
+        *(f"#define {k} {v}" for k, v in model.defines().items()),
         *(f"#define CASADI_{k.upper()} {v}" for k, v in sizes.items()),
         "",
         "enum { KIND_STATE, KIND_DERIVATIVE, KIND_INPUT, KIND_PARAMETER, KIND_OUTPUT, KIND_INDEPENDENT };",
-        "enum { MINIMUM_NONE, MINIMUM_POSITIVE, MINIMUM_NON_NEGATIVE };",
+        "enum { MINIMUM_NONE, MINIMUM_POSITIVE, MINIMUM_NON_NEGATIVE, MINIMUM_FLAG };",
         "",
         "static const int VAR_KIND[N_VARIABLES] = {"
-        + ", ".join(f"KIND_{v.kind.upper()}" for v in VARIABLES) + "};",
-        "static const int VAR_INDEX[N_VARIABLES] = {" + ", ".join(str(v.index) for v in VARIABLES) + "};",
+        + ", ".join(f"KIND_{v.kind.upper()}" for v in variables) + "};",
+        "static const int VAR_INDEX[N_VARIABLES] = {" + ", ".join(str(v.index) for v in variables) + "};",
         "static const int VAR_TUNABLE[N_VARIABLES] = {"
-        + ", ".join("1" if v.variability == "tunable" else "0" for v in VARIABLES) + "};",
-        "static const int VAR_MINIMUM[N_VARIABLES] = {" + ", ".join(_MINIMUM_CODE[v.minimum] for v in VARIABLES) + "};",
-        "static const char *const VAR_NAME[N_VARIABLES] = {" + ", ".join(f'"{v.name}"' for v in VARIABLES) + "};",
-        "static const double START_X[NX] = {" + ", ".join(_c_double(v.start) for v in STATES) + "};",
-        "static const double START_U[NU] = {" + ", ".join(_c_double(v.start) for v in INPUTS) + "};",
-        "static const double START_P[NP] = {" + ", ".join(_c_double(v.start) for v in PARAMETERS) + "};",
+        + ", ".join("1" if v.variability == "tunable" else "0" for v in variables) + "};",
+        "static const int VAR_MINIMUM[N_VARIABLES] = {" + ", ".join(_MINIMUM_CODE[v.minimum] for v in variables) + "};",
+        "static const char *const VAR_NAME[N_VARIABLES] = {" + ", ".join(f'"{v.name}"' for v in variables) + "};",
+        "static const double START_X[NX] = {" + ", ".join(_c_double(v) for v in start_x) + "};",
+        "static const double START_U[NU] = {" + ", ".join(_c_double(v.start) for v in model.of("input")) + "};",
+        "static const double START_P[NP] = {" + ", ".join(_c_double(v.start) for v in model.of("parameter")) + "};",
         "",
         "#endif",
         "",

@@ -303,7 +303,8 @@ def test_changed_model_rebuilds(fmu_cache, monkeypatch, tmp_path):
     extra = tmp_path / "extra.py"
     extra.write_text("# one")
     original_sources = fmu_build._python_sources
-    monkeypatch.setattr(fmu_build, "_python_sources", lambda: original_sources() + [("plant_model/extra.py", extra)])
+    monkeypatch.setattr(fmu_build, "_python_sources",
+                        lambda *model: original_sources(*model) + [("plant_model/extra.py", extra)])
     key = fmu_build.fmu_key()
     assert fmu_build.fmu_key() == key  # remembered
     extra.write_text("# two, changed")

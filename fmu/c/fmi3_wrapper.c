@@ -378,7 +378,11 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
     Instance *inst = INST;
     ENTER(S_ANY, FOR_ANY)
     REQUIRE_NOT_NULL(nContinuousStates)
+#ifdef MODEL_DISCRETE
+    *nContinuousStates = 0; /* the memory is discrete */
+#else
     *nContinuousStates = NX;
+#endif
     return fmi3OK;
 }
 

@@ -12,6 +12,10 @@
  *   model_ode(x, u, p) -> dx, model_outputs(x, u, p) -> y,
  *   model_jacobian(x, u, p) -> d[dx; y]/d[x; u] (dense, column-major),
  *   model_validity(x, p) -> v (v > 0: the state is physical, e.g. det M > 0).
+ * A discrete-time model (MODEL_DISCRETE defined: Co-Simulation only, a sampled controller) has no
+ * model_ode or model_jacobian; x is its memory, and instead it supplies
+ *   model_initial(p) -> x (the memory at the end of initialization, from the parameters),
+ *   model_update(x, u, p, h) -> x (one sampling period of length h, the communication step).
  */
 
 #include <math.h>
@@ -85,7 +89,9 @@ struct Instance {
     } api;
     Allocate allocate; /* memory for the instance and FMU states */
     Release release;
+#ifndef MODEL_DISCRETE
     double jac[JAC_ROWS * JAC_COLS];
+#endif
     const casadi_real *arg[CASADI_SZ_ARG];
     casadi_real *res[CASADI_SZ_RES];
     casadi_int iw[CASADI_SZ_IW + 1];
@@ -172,11 +178,17 @@ static int check_validity(Instance *inst, const char *function, const double *x)
 
 /* Derivatives at (x, u) into dx; fmiDiscard with a message when non-finite. */
 static int derivatives_at(Instance *inst, const char *function, const double *x, const double *u, double *dx) {
+#ifdef MODEL_DISCRETE
+    (void)x, (void)u, (void)dx;
+    LOG_ERROR(inst, "%s: a discrete-time model has no derivatives", function);
+    return ST_ERROR;
+#else
     if (call_model(inst, model_ode, x, u, dx) != 0 || !all_finite(dx, NX)) {
         LOG_DISCARD(inst, "%s: derivatives are not finite at t = %g", function, inst->s.time);
         return ST_DISCARD;
     }
     return ST_OK;
+#endif
 }
 
 static void mark_dirty(Instance *inst) { inst->dirty_dx = inst->dirty_y = inst->dirty_valid = 1; }
@@ -227,6 +239,12 @@ static Instance *core_instantiate(const char *function, const char *name, const 
         LOG_ERROR(&report, "%s: missing instance name", function);
         return NULL;
     }
+#ifdef MODEL_DISCRETE
+    if (!is_cs) {
+        LOG_ERROR(&report, "%s: this FMU provides Co-Simulation only (a sampled controller)", function);
+        return NULL;
+    }
+#endif
     if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
         LOG_ERROR(&report, "%s: wrong GUID '%s', expected '%s'", function, token ? token : "NULL",
                   INSTANTIATION_TOKEN);
@@ -299,9 +317,20 @@ static int core_enter_initialization(Instance *inst, const char *function) {
 static int core_exit_initialization(Instance *inst, const char *function) {
     int status;
     ENTER(S_INIT, FOR_ANY)
+#ifdef MODEL_DISCRETE /* the memory follows from the parameters as they are now */
+    inst->arg[0] = inst->s.p;
+    inst->res[0] = inst->s.x;
+    if (model_initial(inst->arg, inst->res, inst->iw, inst->w, 0) != 0 || !all_finite(inst->s.x, NX)) {
+        LOG_ERROR(inst, "%s: the initial memory is not finite", function);
+        return ST_ERROR;
+    }
+    mark_dirty(inst);
+    status = update(inst, function, 1);
+#else
     mark_dirty(inst);
     status = update(inst, function, 0);
     if (status == ST_OK) status = update(inst, function, 1);
+#endif
     if (status != ST_OK) {
         LOG_ERROR(inst, "%s: the initial state is not valid", function);
         return ST_ERROR;
@@ -368,7 +397,11 @@ static int core_get_real(Instance *inst, const char *function, const unsigned in
 static int settable(const Instance *inst, unsigned int vr) {
     const int state = inst->s.machine_state, kind = VAR_KIND[vr];
     if (kind == KIND_INPUT) return state & (S_INSTANTIATED | S_RUNNING);
+#ifdef MODEL_DISCRETE
+    if (kind == KIND_STATE) return 0; /* the memory is calculated from the parameters */
+#else
     if (kind == KIND_STATE) return state & (S_INSTANTIATED | S_INIT);
+#endif
     if (kind == KIND_PARAMETER) {
         if (state & (S_INSTANTIATED | S_INIT)) return 1;
         return VAR_TUNABLE[vr] && (state & (S_EVENT | S_STEP));
@@ -394,9 +427,12 @@ static int core_set_real(Instance *inst, const char *function, const unsigned in
             return ST_ERROR;
         }
         if ((VAR_MINIMUM[vr[i]] == MINIMUM_POSITIVE && !(value[i] > 0.0)) ||
-            (VAR_MINIMUM[vr[i]] == MINIMUM_NON_NEGATIVE && !(value[i] >= 0.0))) {
+            (VAR_MINIMUM[vr[i]] == MINIMUM_NON_NEGATIVE && !(value[i] >= 0.0)) ||
+            (VAR_MINIMUM[vr[i]] == MINIMUM_FLAG && value[i] != 0.0 && value[i] != 1.0)) {
             LOG_ERROR(inst, "%s: variable '%s': %g is out of range; allowed: %s", function, name, value[i],
-                      VAR_MINIMUM[vr[i]] == MINIMUM_POSITIVE ? "> 0" : ">= 0");
+                      VAR_MINIMUM[vr[i]] == MINIMUM_POSITIVE ? "> 0"
+                      : VAR_MINIMUM[vr[i]] == MINIMUM_FLAG   ? "0 or 1"
+                                                             : ">= 0");
             return ST_ERROR;
         }
     }
@@ -555,6 +591,10 @@ static int core_directional_derivative(Instance *inst, const char *function, con
             return ST_ERROR;
         }
     }
+#ifdef MODEL_DISCRETE
+    LOG_ERROR(inst, "%s: not provided (providesDirectionalDerivative is false)", function);
+    return ST_ERROR;
+#else
     if (update(inst, function, 0) != ST_OK) return ST_DISCARD;
     if (call_model(inst, model_jacobian, inst->s.x, inst->s.u, inst->jac) != 0 ||
         !all_finite(inst->jac, JAC_ROWS * JAC_COLS)) {
@@ -573,6 +613,7 @@ static int core_directional_derivative(Instance *inst, const char *function, con
         sensitivity[i] = sum;
     }
     return ST_OK;
+#endif
 }
 
 /* ---- Model Exchange ---- */
@@ -656,7 +697,8 @@ static int core_get_nominals(Instance *inst, const char *function, double nomina
     return ST_OK;
 }
 
-/* ---- Co-Simulation: fixed-step RK4, input held over the step ---- */
+/* ---- Co-Simulation: fixed-step RK4 or Dormand-Prince 5(4), input held over the step ---- */
+#ifndef MODEL_DISCRETE
 
 static int rk4_step(Instance *inst, const char *function, double h, double *x, int checked) {
     double k1[NX], k2[NX], k3[NX], k4[NX], xt[NX];
@@ -764,6 +806,8 @@ static int fixed_step(Instance *inst, const char *function, double h, double *x)
     return ST_OK;
 }
 
+#endif
+
 static int core_do_step(Instance *inst, const char *function, double t, double h) {
     double x[NX];
     int status;
@@ -778,6 +822,18 @@ static int core_do_step(Instance *inst, const char *function, double t, double h
         return ST_ERROR;
     }
     memcpy(x, inst->s.x, sizeof x);
+#ifdef MODEL_DISCRETE /* one sampling period: the inputs as set before this call, the memory of t */
+    inst->arg[0] = inst->s.x;
+    inst->arg[1] = inst->s.u;
+    inst->arg[2] = inst->s.p;
+    inst->arg[3] = &h;
+    inst->res[0] = x;
+    status = model_update(inst->arg, inst->res, inst->iw, inst->w, 0) == 0 ? ST_OK : ST_DISCARD;
+    if (status == ST_OK && !all_finite(x, NX)) {
+        LOG_DISCARD(inst, "%s: the controller's memory became non-finite at t = %g", function, t);
+        status = ST_DISCARD;
+    }
+#else
     if (inst->s.p[SOLVER_TOLERANCE_INDEX] > 0.0) {
         status = adaptive_step(inst, function, h, x, inst->s.p[SOLVER_TOLERANCE_INDEX]);
         if (status == ST_OK && !all_finite(x, NX)) {
@@ -787,6 +843,7 @@ static int core_do_step(Instance *inst, const char *function, double t, double h
     } else {
         status = fixed_step(inst, function, h, x);
     }
+#endif
     if (status != ST_OK) return status; /* the FMU keeps its state at the communication point */
     memcpy(inst->s.x, x, sizeof x);
     inst->s.time = t + h;

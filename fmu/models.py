@@ -1,0 +1,78 @@
+"""The models this package exports as FMUs: what the engine, the XML writer and the build need of each.
+
+`PLANT` is the spherical robot (`SphericalRobot.fmu`, Model Exchange and Co-Simulation); `CONTROLLER`
+(`fmu.controller_model`) the paper's sampled controller (`FNNController.fmu`, Co-Simulation only).
+Both go through the same hand-written engine (`c/fmu_core.c`) and wrappers, the same C-header and
+XML generators and the same cached build; only their tables and CasADi functions differ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from .variables import Variable
+
+__all__ = ["Model", "PLANT", "model_named"]
+
+
+@dataclass(frozen=True)
+class Model:
+    name: str  # modelName, modelIdentifier and the FMU's file name
+    variables: tuple[Variable, ...]
+    description: str
+    functions: Callable[[], dict]  # name -> CasADi Function, the C the engine calls
+    n_states: int  # the length of x (a discrete model's memory may hold more than its state variables)
+    defines: Callable[[], dict] = dict  # further #defines of model_config.h
+    discrete: bool = False  # Co-Simulation only, one model_update(x, u, p, h) per doStep
+    packages: tuple[str, ...] = ()  # Python packages whose sources the build depends on, besides fmu
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def of(self, kind: str) -> tuple[Variable, ...]:
+        return tuple(v for v in self.variables if v.kind == kind)
+
+    @property
+    def by_name(self) -> dict[str, Variable]:
+        return {v.name: v for v in self.variables}
+
+    @property
+    def fmu_filename(self) -> str:
+        return f"{self.name}.fmu"
+
+    def function_set(self) -> dict:
+        """The CasADi Functions, made once per process."""
+        if "functions" not in self.cache:
+            self.cache["functions"] = self.functions()
+        return self.cache["functions"]
+
+
+def _plant() -> Model:
+    from . import variables as v
+
+    def functions():
+        from .codegen import model_functions
+
+        return model_functions()
+
+    def defines():
+        return {"SOLVER_STEP_INDEX": v.BY_NAME["solver_step"].index,
+                "SOLVER_TOLERANCE_INDEX": v.BY_NAME["solver_tolerance"].index,
+                "JAC_ROWS": len(v.DERIVATIVES) + len(v.OUTPUTS), "JAC_COLS": len(v.STATES) + len(v.INPUTS)}
+
+    return Model(v.MODEL_NAME, v.VARIABLES, "Spherical rolling robot with a pendulum drive, rolling about one axis "
+                 "(Kayacan et al. 2013); equations of motion derived by CasADi", functions, len(v.STATES), defines,
+                 packages=("plant_model",))
+
+
+PLANT = _plant()
+
+
+def model_named(name: str) -> Model:
+    """'plant' or 'controller' (with the default network shape)."""
+    if name == "plant":
+        return PLANT
+    if name == "controller":
+        from .controller_model import controller_model
+
+        return controller_model()
+    raise ValueError(f"unknown model {name!r}; allowed: plant, controller")
