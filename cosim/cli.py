@@ -79,6 +79,36 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_sets(text: str) -> tuple[int, int]:
+    try:
+        n_a, n_b = (int(v) for v in text.lower().split("x"))
+        if not (1 <= n_a <= 50 and 1 <= n_b <= 50):
+            raise ValueError
+    except ValueError:
+        raise UsageError(f"--sets: {text!r} is not a network shape; allowed: IxJ with I and J from 1 to 50, e.g. "
+                         "3x3") from None
+    return n_a, n_b
+
+
+def _cmd_build_controller_fmu(args: argparse.Namespace) -> int:
+    from fmpy import read_model_description
+
+    from fmu import build_fmu, parse_platforms
+    from fmu.controller_model import controller_model
+
+    try:
+        platforms = parse_platforms(args.platforms)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    model = controller_model(*_parse_sets(args.sets))
+    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version, model=model)
+    md = read_model_description(path)
+    print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces CoSimulation\n"
+          f"  platforms {', '.join(platforms)}\n  inputs reference, omega_measured; outputs tau, tau_c, tau_n, error, "
+          "error_rate; sampled at each doStep's start, held from its end")
+    return 0
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     import zipfile
     from pathlib import Path
@@ -99,14 +129,33 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _master_problems(path) -> list[str]:
-    """What `spherebot simulate` would refuse in this FMU (version, variables, a binary that crashes on load)."""
+    """What `spherebot simulate` would refuse in this FMU, as --fmu or (a controller FMU) as --controller-fmu:
+    version, variables, a binary that crashes on load."""
     import shutil
 
     from cosim.errors import FMUError
     from cosim.plant_fmu import check_fmu
 
+    import re
+    import zipfile
+
+    check = None
+    try:  # a controller FMU is checked as --controller-fmu checks it, for the shape its name gives
+        with zipfile.ZipFile(path) as archive:
+            head = archive.open("modelDescription.xml").read(4096).decode("utf-8", "replace")
+        shape = re.search(r'modelName\s*=\s*"FNNController(?:_(\d+)x(\d+))?"', head)
+    except (KeyError, zipfile.BadZipFile, OSError):
+        shape = None
+    if shape:
+        from controller import ControllerConfig
+        from cosim.controller_fmu import check_controller_description
+
+        config = ControllerConfig(n_error_sets=int(shape.group(1) or 3), n_error_rate_sets=int(shape.group(2) or 3))
+
+        def check(md, p):
+            check_controller_description(md, p, config)
     try:
-        md, folder = check_fmu(path, "cs")
+        md, folder = check_fmu(path, "cs", check=check)
     except FMUError as exc:
         return [f"spherebot simulate would refuse it: {str(exc).split(': ', 1)[-1]}"]
     shutil.rmtree(folder, ignore_errors=True)
@@ -164,9 +213,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise UsageError(f"--substeps: {args.substeps} is out of range; allowed: an integer from 1 to {MAX_SUBSTEPS}")
     if args.solver == "cvode" and args.substeps is not None:
         raise UsageError("--substeps: means nothing with --solver cvode (CVode chooses its steps); allowed: with rk4")
-    if args.log_parameters and args.compiled_controller:
-        raise UsageError("--log-parameters: the compiled controller keeps the FNN's parameters in C; allowed: without "
-                         "--compiled-controller")
+    if args.log_parameters and (args.compiled_controller or args.controller_fmu):
+        raise UsageError("--log-parameters: a compiled controller keeps the FNN's parameters in C; allowed: without "
+                         "--compiled-controller and --controller-fmu")
+    if args.compiled_controller and args.controller_fmu:
+        raise UsageError("--compiled-controller: means nothing with --controller-fmu (the FMU is compiled); allowed: "
+                         "one of them")
     if args.log_parameters and not args.controller.endswith("-fnn"):
         raise UsageError(f"--log-parameters: {args.controller} has no FNN whose parameters could be logged; allowed: "
                          "with pd-fnn or pid-fnn")
@@ -174,7 +226,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     args.solver = "rk4" if args.solver is None else args.solver
     from pathlib import Path
 
-    inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu]
+    inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu, args.controller_fmu]
     out = check_output_path(args.out, inputs)
     scenario = load_scenario(args.scenario)
     if args.seeds is not None:
@@ -184,7 +236,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     try:
         result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps, solver=args.solver,
                      log_parameters=args.log_parameters, stop_requested=stop,
-                     compiled_controller=args.compiled_controller)
+                     compiled_controller=args.compiled_controller, controller_fmu=args.controller_fmu,
+                     coupling=args.coupling)
     finally:
         stop.restore()
     write_run(out, result, fmu_path)
@@ -390,9 +443,11 @@ def _simulate_seeds(args, scenario, out) -> int:
 
     if args.mode != "cs":
         raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
-    if args.compiled_controller:
-        raise UsageError("--compiled-controller: a batch over --seeds has its own vectorized controller; allowed: "
-                         "one run at a time")
+    if args.compiled_controller or args.controller_fmu or args.coupling != "immediate":
+        option = ("--compiled-controller" if args.compiled_controller else
+                  "--controller-fmu" if args.controller_fmu else "--coupling")
+        raise UsageError(f"{option}: a batch over --seeds has its own vectorized controller and couples immediately; "
+                         "allowed: one run at a time")
     if args.log_parameters:
         raise UsageError("--seeds does not log the FNN's parameters; run seeds one at a time for that")
     seeds = _parse_seeds(args.seeds)
@@ -442,6 +497,17 @@ def build_parser() -> argparse.ArgumentParser:
                             "need the 'cross' extra: zig)")
     build.set_defaults(handler=_cmd_build_fmu)
 
+    cbuild = sub.add_parser("build-controller-fmu",
+                            help="write FNNController.fmu: the paper's controller as an FMI Co-Simulation FMU")
+    cbuild.add_argument("--out", metavar="DIR", default=".", help="directory to write the FMU into (default .)")
+    cbuild.add_argument("--rebuild", action="store_true", help="rebuild even if the cached FMU is current")
+    cbuild.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, help="FMI 2.0 (default) or 3.0")
+    cbuild.add_argument("--platforms", default="linux64", metavar="P,Q",
+                        help="binaries to carry, as for build-fmu (default linux64)")
+    cbuild.add_argument("--sets", default="3x3", metavar="IxJ",
+                        help="membership functions on the error x on its rate (default 3x3, the paper's)")
+    cbuild.set_defaults(handler=_cmd_build_controller_fmu)
+
     validate = sub.add_parser("validate", help="validate any FMU with FMPy's checks; exit 1 on problems")
     validate.add_argument("path", metavar="PATH", help="the .fmu file")
     validate.set_defaults(handler=_cmd_validate)
@@ -460,6 +526,12 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
     simulate.add_argument("--compiled-controller", action="store_true",
                           help="step the controller as C generated from its symbolic definition (same numbers, faster)")
+    simulate.add_argument("--controller-fmu", metavar="PATH",
+                          help="step this FNNController.fmu (spherebot build-controller-fmu) in place of the Python "
+                               "controller (same numbers)")
+    simulate.add_argument("--coupling", choices=("immediate", "delayed"), default="immediate",
+                          help="immediate: the torque from the sample at t acts over [t, t+h] (default, the paper's "
+                               "loop); delayed: over [t+h, t+2h], as a Jacobi master such as libcosim couples FMUs")
     simulate.add_argument("--seeds", metavar="LIST",
                           help="run one batch over these noise seeds (e.g. 0-63 or 1,2,5); writes FILE_seed<N>.csv")
     simulate.set_defaults(handler=_cmd_simulate)

@@ -12,12 +12,22 @@ import ctypes
 from controller import ControllerConfig, StepResult
 from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout
 
-__all__ = ["CompiledController"]
+__all__ = ["CompiledController", "Theorem1Check"]
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 
 
-class CompiledController:
+class Theorem1Check:
+    """Theorem 1's condition alpha > B_tau_dot, from the largest |tau rate| that the compiled memory holds."""
+
+    @property
+    def theorem1_condition_held(self) -> bool | None:
+        if not self.config.uses_fnn or self.steps < 2:
+            return None
+        return self.max_abs_tau_rate < self.config.learning_rate
+
+
+class CompiledController(Theorem1Check):
     """`step(reference, measurement, dt)` -> StepResult, as `controller.Controller`, in compiled C."""
 
     fnn = None  # its parameters live in the compiled state; logging them needs the Python controller
@@ -74,9 +84,3 @@ class CompiledController:
     @property
     def max_abs_tau_rate(self) -> float:
         return self._z[self._current][self._layout["max_abs_tau_rate"].start]
-
-    @property
-    def theorem1_condition_held(self) -> bool | None:
-        if not self.config.uses_fnn or self.steps < 2:
-            return None
-        return self.max_abs_tau_rate < self.config.learning_rate

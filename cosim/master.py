@@ -26,7 +26,8 @@ __all__ = ["COLUMNS", "STATE_COLUMNS", "OMEGA_BOUND", "RunResult", "noise_std", 
 COLUMNS = ("time", "reference", "omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta")
 STATE_COLUMNS = tuple(v.name for v in STATES)  # theta, alpha, theta_dot, alpha_dot at t [rad, rad, rad/s, rad/s]
 OMEGA_STATE = STATE_COLUMNS.index("theta_dot")  # the output omega is this state
-TORQUE_NOISE_COLUMNS = ("tau_applied",)  # with torque noise: tau + the noise, what the plant got [N.m]
+TORQUE_NOISE_COLUMNS = ("tau_applied",)  # with torque noise or delayed coupling: what the plant got [N.m]
+COUPLINGS = ("immediate", "delayed")
 OMEGA_BOUND = 1e3  # rad/s: far beyond any physical rolling rate of this robot; past it the run has diverged
 _EVENT_TOLERANCE = 1e-12  # s
 
@@ -57,6 +58,8 @@ class RunResult:
     controller_settings: dict = field(default_factory=dict)
     noise_std: float = 0.0
     noise_signal_power: float | None = None  # the noise-free signal's mean square, where snr_of = "signal"
+    coupling: str = "immediate"  # COUPLINGS
+    controller_fmu: str | None = None  # the controller FMU stepped in place of the Python controller
 
     @property
     def rows(self) -> list:
@@ -116,11 +119,12 @@ def _available_memory() -> int | None:
     return None
 
 
-def result_columns(scenario: Scenario) -> tuple[str, ...]:
+def result_columns(scenario: Scenario, coupling: str = "immediate") -> tuple[str, ...]:
     """The columns of a run of this scenario: COLUMNS, the states, the applied torque where torque noise is on
-    (the FNN's parameters may follow)."""
+    or the coupling delays it (the FNN's parameters may follow)."""
     torque_noise = scenario.snr_db is not None and scenario.noise_where == "torque"
-    return COLUMNS + STATE_COLUMNS + (TORQUE_NOISE_COLUMNS if torque_noise else ())
+    applied = torque_noise or coupling == "delayed"
+    return COLUMNS + STATE_COLUMNS + (TORQUE_NOISE_COLUMNS if applied else ())
 
 
 def signal_power(result: RunResult) -> float:
@@ -138,7 +142,7 @@ def _parameter_columns(fnn) -> tuple[str, ...]:
 
 def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: int = 1, solver: str = "rk4",
         log_parameters: bool = False, progress=None, stop_requested=lambda: False,
-        compiled_controller: bool = False) -> RunResult:
+        compiled_controller: bool = False, controller_fmu=None, coupling: str = "immediate") -> RunResult:
     """Run one scenario with one controller kind against the FMU.
 
     Parameters
@@ -160,6 +164,14 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
         Polled every step; when true the run stops and is marked interrupted.
     compiled_controller : bool, optional
         Step the controller as C generated from `controller.symbolic` (opt-in; the same numbers).
+    controller_fmu : path, optional
+        Step FNNController.fmu (`spherebot build-controller-fmu`) in place of the Python controller.
+    coupling : {"immediate", "delayed"}, optional
+        immediate (default): the torque computed from the sample at t acts over [t, t + h], as a
+        sampled controller with a zero-order hold (the paper's loop). delayed: it acts over
+        [t + h, t + 2 h], 0 over the first step, as in a master that steps plant and controller
+        FMUs at once and exchanges their outputs afterwards (Jacobi: libcosim, OSP); the torque
+        the plant got is then the column tau_applied.
 
     Returns
     -------
@@ -167,24 +179,43 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
         Complete, or stopped early with `diverged` or `interrupted` set and `message`.
     """
     started = _time.perf_counter()
+    if coupling not in COUPLINGS:
+        raise ConfigurationError(f"coupling: {coupling!r} is unknown; allowed: {', '.join(COUPLINGS)}")
     config = scenario.controller_config(kind)
+    if controller_fmu is not None:
+        from .controller_fmu import ControllerFMU
+
+        controller = ControllerFMU(controller_fmu, config)
+        try:
+            return _run(scenario, kind, fmu_path, mode, controller, config, started, substeps=substeps, solver=solver,
+                        log_parameters=log_parameters, progress=progress, stop_requested=stop_requested,
+                        coupling=coupling, controller_fmu=controller_fmu)
+        finally:
+            controller.close()
     if compiled_controller:  # the same step compiled from controller.symbolic: the same doubles, faster
         from .compiled_controller import CompiledController
 
         controller = CompiledController(config)
     else:
         controller = make_controller(config)
+    return _run(scenario, kind, fmu_path, mode, controller, config, started, substeps=substeps, solver=solver,
+                log_parameters=log_parameters, progress=progress, stop_requested=stop_requested, coupling=coupling)
+
+
+def _run(scenario, kind, fmu_path, mode, controller, config, started, *, substeps, solver, log_parameters, progress,
+         stop_requested, coupling, controller_fmu=None) -> RunResult:
     fnn = controller.fnn
-    leading = result_columns(scenario)
+    leading = result_columns(scenario, coupling)
     columns = leading + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())
     log_fnn = len(columns) > len(leading)
     check_memory(scenario, len(columns))
     power = None
     if scenario.snr_db is not None and scenario.noise_snr_of == "signal":  # awgn 'measured': a noise-free run first
         power = signal_power(run(scenario.without_noise(), kind, fmu_path, mode, substeps=substeps, solver=solver,
-                                 stop_requested=stop_requested))
+                                 stop_requested=stop_requested, coupling=coupling))
     result = RunResult(scenario=scenario, kind=kind, mode=mode, columns=columns, controller_settings=asdict(config),
-                       noise_std=noise_std(scenario, power), noise_signal_power=power)
+                       noise_std=noise_std(scenario, power), noise_signal_power=power, coupling=coupling,
+                       controller_fmu=str(controller_fmu) if controller_fmu is not None else None)
     h, n_steps = scenario.step, scenario.steps
     zeta = scenario.initial_zeta()
     damping = list(scenario.damping)
@@ -192,7 +223,8 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     samples = noise_samples(scenario, result.noise_std).tolist() if result.noise_std else None
     noise = samples if scenario.noise_where == "measurement" else None
     torque_noise = samples if scenario.noise_where == "torque" else None
-    torque_noise_column = TORQUE_NOISE_COLUMNS[0] in leading  # even if the noise came out zero
+    applied_column = TORQUE_NOISE_COLUMNS[0] in leading  # even if the noise came out zero
+    delayed, held = coupling == "delayed", 0.0
     rows = result.rows
     report_every = max(1, min(n_steps // 100, 100))  # progress and interrupts: every <= 100 steps
     if (mode == "me" and substeps > 10) or solver == "cvode":  # slow steps: look for Ctrl-C after each one
@@ -224,8 +256,10 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
                 omega_d = reference_at[k]
                 tau, tau_c, tau_n, error, _ = step_controller(omega_d, measured, h)
                 row = (t, omega_d, omega, measured, error, tau, tau_c, tau_n, zeta) + x
-                if torque_noise_column:
-                    tau = tau + torque_noise[k] if torque_noise else tau  # what the plant gets over the step
+                if applied_column:  # what the plant gets over the step
+                    if delayed:
+                        tau, held = held, tau
+                    tau = tau + torque_noise[k] if torque_noise else tau
                     row += (tau,)
                 if log_fnn:
                     p = fnn.parameters()

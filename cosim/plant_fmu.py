@@ -87,11 +87,15 @@ def served_verified(path: Path) -> bool:
         return False
 
 
-def check_fmu(path, mode: str = "cs") -> tuple:
-    """(model_description, folder): the FMU checked as `PlantFMU` checks it, and unpacked once. Its binary is
-    tried in a child process first, unless it is a cache entry whose seal was checked (`served_verified`)."""
+def check_fmu(path, mode: str = "cs", check=None) -> tuple:
+    """(model_description, folder): the FMU checked as `PlantFMU` checks it (or by `check(md, path)`), and
+    unpacked once. Its binary is tried in a child process first, unless it is a cache entry whose seal was
+    checked (`served_verified`)."""
     md = _read_model_description(Path(path))
-    check_model_description(md, Path(path), mode)
+    if check is None:
+        check_model_description(md, Path(path), mode)
+    else:
+        check(md, Path(path))
     folder = unpack_fmu(Path(path))
     if not served_verified(Path(path)):
         try:
@@ -105,24 +109,30 @@ def check_fmu(path, mode: str = "cs") -> tuple:
 def check_model_description(md, path: Path, mode: str) -> None:
     """What the master needs of an FMU, checked before anything is loaded: FMI 2.0, the interface, the variables
     with the value references and causalities of our table (fmu/variables.py)."""
-    if not str(md.fmiVersion).startswith("2."):
-        raise FMUError(f"{path}: is an FMI {md.fmiVersion} FMU; the master drives FMI 2.0 (build one with "
-                       "'spherebot build-fmu --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
-    names = {v.name: v for v in md.modelVariables}
-    missing = [n for n in REQUIRED_VARIABLES if n not in names]
-    if missing:
-        raise FMUError(f"{path}: not a SphericalRobot FMU (model '{md.modelName}' lacks the variables "
-                       f"{', '.join(missing)})")
-    wrong = [f"{n} has {names[n].valueReference}, the model's table {BY_NAME[n].vr}" for n in REQUIRED_VARIABLES
-             if names[n].valueReference != BY_NAME[n].vr]
-    wrong += [f"{n} is {names[n].causality}, the table says {BY_NAME[n].causality}" for n in REQUIRED_VARIABLES
-              if names[n].causality != BY_NAME[n].causality]
-    if wrong:
-        raise FMUError(f"{path}: its variables disagree with the model's table ({'; '.join(wrong[:3])}); it would give "
-                       "wrong results: rebuild it with 'spherebot build-fmu'")
+    check_variables(md, path, {n: BY_NAME[n] for n in REQUIRED_VARIABLES}, "SphericalRobot", "spherebot build-fmu")
     interface = md.modelExchange if mode == "me" else md.coSimulation
     if interface is None:
         raise FMUError(f"{path}: has no {'Model Exchange' if mode == 'me' else 'Co-Simulation'} interface")
+
+
+def check_variables(md, path: Path, expected: dict, model: str, rebuild: str) -> None:
+    """FMI 2.0, and each expected variable (name -> fmu.variables.Variable) present with its value reference and
+    causality: an FMU whose references disagree with our table would run and give wrong results."""
+    if not str(md.fmiVersion).startswith("2."):
+        raise FMUError(f"{path}: is an FMI {md.fmiVersion} FMU; the master drives FMI 2.0 (build one with "
+                       f"'{rebuild} --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
+    names = {v.name: v for v in md.modelVariables}
+    missing = [n for n in expected if n not in names]
+    if missing:
+        raise FMUError(f"{path}: not a {model} FMU (model '{md.modelName}' lacks the variables "
+                       f"{', '.join(missing[:5])})")
+    wrong = [f"{n} has {names[n].valueReference}, the model's table {v.vr}" for n, v in expected.items()
+             if names[n].valueReference != v.vr]
+    wrong += [f"{n} is {names[n].causality}, the table says {v.causality}" for n, v in expected.items()
+              if names[n].causality != v.causality]
+    if wrong:
+        raise FMUError(f"{path}: its variables disagree with the model's table ({'; '.join(wrong[:3])}); it would give "
+                       f"wrong results: rebuild it with '{rebuild}'")
 
 
 _PROBE = """
@@ -193,6 +203,28 @@ def _read_model_description(path: Path):
         return read_model_description(str(path), validate=False)
     except Exception as exc:  # FMPy raises assorted errors for unreadable XML
         raise FMUError(f"{path}: unreadable modelDescription.xml ({exc})") from None
+
+
+def logging_callbacks(messages):
+    """FMPy's callback structure with a logger that appends the FMU's messages to `messages` (instead of
+    printing them); keep it alive as long as the instance."""
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+
+    def log(component, instance, status, category, message):
+        messages.append(message.decode("utf-8", "replace") if message else "")
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(log)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    try:  # FMPy's proxy formats the variadic message before our logger sees it
+        from fmpy.logging import addLoggerProxy
+
+        addLoggerProxy(ctypes.byref(callbacks))
+    except Exception:
+        pass
+    return callbacks
 
 
 class PlantFMU:
@@ -293,27 +325,8 @@ class PlantFMU:
         self._flags = (ctypes.c_int(), ctypes.c_int())
 
     def _callbacks(self):
-        """FMPy's callback structure with a logger that keeps the FMU's messages (instead of printing them)."""
-        from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
-
-        messages = self.messages
-
-        def log(component, instance, status, category, message):
-            messages.append(message.decode("utf-8", "replace") if message else "")
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:  # FMPy's proxy formats the variadic message before our logger sees it
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(callbacks))
-        except Exception:
-            pass
-        self._keep_callbacks = callbacks  # the FMU holds pointers into it for its lifetime
-        return callbacks
+        self._keep_callbacks = logging_callbacks(self.messages)  # the FMU holds pointers into it for its lifetime
+        return self._keep_callbacks
 
     def _devnull(self) -> int:
         if getattr(self, "_null_fd", None) is None:

@@ -164,6 +164,9 @@ def sidecar(result, fmu_path) -> dict:
         "controller": result.kind,
         "controller_settings": result.controller_settings,
         "mode": result.mode,
+        "coupling": result.coupling,
+        "controller_fmu": ({"path": result.controller_fmu, "sha256": file_sha256(result.controller_fmu)}
+                           if result.controller_fmu else None),
         "parameters": resolved,
         "noise_std": result.noise_std,
         "noise": {"snr_db": result.scenario.snr_db, "seed": result.scenario.seed,
