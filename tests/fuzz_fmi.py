@@ -1,4 +1,5 @@
-"""Random FMI 2.0 call sequences against SphericalRobot's binary; run by tests/test_fuzz.py under ASan/UBSan.
+"""Random FMI 2.0 call sequences against an FMU's binary (SphericalRobot or FNNController); run by
+tests/test_fuzz.py under ASan/UBSan.
 
 Usage: python tests/fuzz_fmi.py FMU SEED CALLS
 Arguments are random but never lie about buffer sizes and never pass freed pointers:
@@ -21,9 +22,12 @@ fmu_path, seed, n_calls = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 rng = random.Random(seed)
 tmp = Path(tempfile.mkdtemp(prefix="spherebot-fuzz-"))
 with zipfile.ZipFile(fmu_path) as archive:
-    archive.extract("binaries/linux64/SphericalRobot.so", tmp)
-    guid = ET.fromstring(archive.read("modelDescription.xml")).get("guid")
-lib = C.CDLL(str(tmp / "binaries/linux64/SphericalRobot.so"))
+    description = ET.fromstring(archive.read("modelDescription.xml"))
+    guid = description.get("guid")
+    identifier = description.find("CoSimulation").get("modelIdentifier")
+    n_variables = len(description.find("ModelVariables"))
+    archive.extract(f"binaries/linux64/{identifier}.so", tmp)
+lib = C.CDLL(str(tmp / f"binaries/linux64/{identifier}.so"))
 
 P, D, U, S, I = C.c_void_p, C.c_double, C.c_uint, C.c_size_t, C.c_int
 DP, UP, IP = C.POINTER(C.c_double), C.POINTER(C.c_uint), C.POINTER(C.c_int)
@@ -116,7 +120,8 @@ def doubles(n):
 
 
 def vrs(n):
-    return (U * max(n, 1))(*[rng.choice([rng.randrange(0, 22), rng.randrange(0, 40), 2**32 - 1]) for _ in range(n)])
+    return (U * max(n, 1))(*[rng.choice([rng.randrange(0, n_variables), rng.randrange(0, n_variables + 16), 2**32 - 1])
+                             for _ in range(n)])
 
 
 def maybe_null(obj, p=0.05):

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from tests.test_sanitizers import sanitizer_runtime
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -13,10 +15,13 @@ CALLS = int(os.environ.get("SPHEREBOT_FUZZ_CALLS", "100000"))  # set higher for 
 SEED = int(os.environ.get("SPHEREBOT_FUZZ_SEED", "2013"))
 
 
-def test_random_fmi_call_sequences_under_sanitizers(fmu_cache):
-    from fmu import build_fmu
 
-    sanitized = build_fmu(sanitize=True)
+@pytest.mark.parametrize("model", ["plant", "controller"])
+def test_random_fmi_call_sequences_under_sanitizers(fmu_cache, model):
+    from fmu import build_fmu
+    from fmu.models import model_named
+
+    sanitized = build_fmu(sanitize=True, model=model_named(model))
     # Leaks: Python's own would drown LeakSanitizer's report; the fuzzer counts the FMU's
     # allocations through its callbacks instead and fails if any is left at the end.
     env = dict(os.environ, LD_PRELOAD=sanitizer_runtime(), ASAN_OPTIONS="detect_leaks=0:abort_on_error=1",
