@@ -196,6 +196,33 @@ def _resolve_fmu(path):
     return path if path is not None else build_fmu()
 
 
+def _cmd_export_system(args: argparse.Namespace) -> int:
+    from controller import CONTROLLER_KINDS
+    from cosim.apps.export_system import SCENARIO_FILE, SYSTEM_FILE, export_system
+    from cosim.controller_fmu import check_controller_description
+    from cosim.plant_fmu import check_fmu
+    from cosim.scenario import load_scenario
+    from fmu import build_fmu
+    from fmu.controller_model import controller_model
+
+    if args.controller not in CONTROLLER_KINDS:
+        raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+    scenario = load_scenario(args.scenario)
+    config = scenario.controller_config(args.controller)
+    plant = args.fmu or build_fmu()
+    controller = args.controller_fmu or build_fmu(model=controller_model(config.n_error_sets,
+                                                                         config.n_error_rate_sets))
+    import shutil
+
+    for path, check in ((plant, None), (controller, lambda md, p: check_controller_description(md, p, config))):
+        shutil.rmtree(check_fmu(path, "cs", check=check)[1], ignore_errors=True)
+    out = export_system(scenario, args.controller, args.out, plant, controller)
+    print(f"{out}: {SYSTEM_FILE}, {SCENARIO_FILE} (reference and damping events), the two FMUs; run it with "
+          "libcosim (e.g. cosim run), which couples with a one-step delay: compare with "
+          "'spherebot simulate --coupling delayed'")
+    return 0
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from controller import CONTROLLER_KINDS
     from cosim.master import run
@@ -507,6 +534,15 @@ def build_parser() -> argparse.ArgumentParser:
     cbuild.add_argument("--sets", default="3x3", metavar="IxJ",
                         help="membership functions on the error x on its rate (default 3x3, the paper's)")
     cbuild.set_defaults(handler=_cmd_build_controller_fmu)
+
+    export = sub.add_parser("export-system", help="write the closed loop (both FMUs, OspSystemStructure.xml, a "
+                                                  "libcosim scenario) for the Open Simulation Platform")
+    export.add_argument("--scenario", required=True, metavar="NAME|FILE", help="a scenario without [noise]")
+    export.add_argument("--controller", required=True, metavar="KIND", help="pd, pd-fnn, pid or pid-fnn")
+    export.add_argument("--out", required=True, metavar="DIR", help="the folder to write (created if needed)")
+    export.add_argument("--fmu", metavar="PATH", help="the plant FMU (default: the built-in)")
+    export.add_argument("--controller-fmu", metavar="PATH", help="the controller FMU (default: the built-in)")
+    export.set_defaults(handler=_cmd_export_system)
 
     validate = sub.add_parser("validate", help="validate any FMU with FMPy's checks; exit 1 on problems")
     validate.add_argument("path", metavar="PATH", help="the .fmu file")

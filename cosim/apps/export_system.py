@@ -1,0 +1,137 @@
+"""`spherebot export-system`: the closed loop for a foreign master, as the Open Simulation Platform reads it.
+
+Writes into one folder: SphericalRobot.fmu and FNNController.fmu, OspSystemStructure.xml (the two
+simulators, their initial values from the scenario and the controller's settings, plant omega ->
+controller omega_measured and controller tau -> plant tau, a fixed step of the scenario's step) and
+scenario.json (libcosim's scenario format: the reference steps and damping changes as events at
+their times, the end at stop_time). libcosim (`cosim` or libcosimpy) runs it as
+`CosimExecution.from_osp_config_file(DIR)` with a scenario manager loading scenario.json.
+
+Coupling: libcosim steps every simulator from t to t + h, then passes outputs to inputs; so the
+torque computed from the sample at t reaches the plant for [t + h, t + 2 h] (0 over the first
+step). `spherebot simulate --coupling delayed` is our master under the same coupling, and its
+omega equals libcosim's (tests/test_export_system.py).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from ..errors import ConfigurationError
+
+__all__ = ["export_system", "SYSTEM_FILE", "SCENARIO_FILE"]
+
+SYSTEM_FILE = "OspSystemStructure.xml"
+SCENARIO_FILE = "scenario.json"
+_NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+PLANT, CONTROLLER = "plant", "controller"  # the simulators' names
+
+
+def _initial(parent, values: dict) -> None:
+    initial = ET.SubElement(parent, "InitialValues")
+    for name, value in values.items():
+        item = ET.SubElement(initial, "InitialValue", {"variable": name})
+        ET.SubElement(item, "Real", {"value": repr(float(value))})
+
+
+def system_structure(scenario, kind: str, plant_file: str, controller_file: str) -> bytes:
+    from fmu.controller_model import parameter_values
+
+    step = repr(float(scenario.step))
+    root = ET.Element("OspSystemStructure", {"xmlns": _NAMESPACE, "version": "0.1"})
+    ET.SubElement(root, "StartTime").text = "0.0"
+    ET.SubElement(root, "BaseStepSize").text = step
+    ET.SubElement(root, "Algorithm").text = "fixedStep"
+    simulators = ET.SubElement(root, "Simulators")
+    plant = ET.SubElement(simulators, "Simulator", {"name": PLANT, "source": plant_file, "stepSize": step})
+    _initial(plant, {**scenario.plant, **scenario.initial, "zeta": scenario.initial_zeta()})
+    controller = ET.SubElement(simulators, "Simulator", {"name": CONTROLLER, "source": controller_file,
+                                                         "stepSize": step})
+    first_reference = scenario.reference[0][1] if scenario.reference and scenario.reference[0][0] <= 0.0 else 0.0
+    _initial(controller, {**parameter_values(scenario.controller_config(kind)), "reference": first_reference})
+    connections = ET.SubElement(root, "Connections")
+    for (a, out), (b, into) in (((PLANT, "omega"), (CONTROLLER, "omega_measured")),
+                                ((CONTROLLER, "tau"), (PLANT, "tau"))):
+        connection = ET.SubElement(connections, "VariableConnection")
+        ET.SubElement(connection, "Variable", {"simulator": a, "name": out})
+        ET.SubElement(connection, "Variable", {"simulator": b, "name": into})
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def scenario_events(scenario) -> dict:
+    """libcosim's scenario: each later reference step and damping change an override at its time."""
+    events = [{"time": t, "model": CONTROLLER, "variable": "reference", "action": "override", "value": v}
+              for t, v in scenario.reference if t > 0.0]
+    events += [{"time": t, "model": PLANT, "variable": "zeta", "action": "override", "value": v}
+               for t, v in scenario.damping if t > 0.0]
+    events.sort(key=lambda e: e["time"])
+    return {"description": f"spherebot-cosim scenario {scenario.name}: reference steps and damping changes",
+            "events": events, "end": scenario.stop_time}
+
+
+def export_system(scenario, kind: str, out_dir, plant_fmu, controller_fmu) -> Path:
+    """Write the system folder (see the module's docstring); return its path. All or nothing: the files are
+    written beside and moved into place at the end."""
+    if scenario.snr_db is not None:
+        raise ConfigurationError(f"{scenario.source}: [noise]: a system export carries no noise source; allowed: "
+                                 "a scenario without [noise]")
+    grid = [t / scenario.step for t, _ in [*scenario.reference, *scenario.damping] if t > 0.0]
+    off_grid = [g * scenario.step for g in grid if abs(g - round(g)) > 1e-9]
+    if off_grid:
+        raise ConfigurationError(f"{scenario.source}: an event at t = {off_grid[0]:g} s falls between steps; libcosim "
+                                 "applies events at step starts; allowed: events on the step grid")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigurationError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    files = {Path(plant_fmu).name: Path(plant_fmu).read_bytes(), Path(controller_fmu).name:
+             Path(controller_fmu).read_bytes(),
+             SYSTEM_FILE: system_structure(scenario, kind, Path(plant_fmu).name, Path(controller_fmu).name),
+             SCENARIO_FILE: (json.dumps(scenario_events(scenario), indent=2) + "\n").encode()}
+    staged = {}
+    try:
+        for name, data in files.items():
+            fd, partial = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial", dir=out)
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            staged[name] = partial
+        for name, partial in staged.items():
+            os.replace(partial, out / name)
+    finally:
+        for partial in staged.values():
+            if os.path.exists(partial):
+                os.unlink(partial)
+    return out
+
+
+def run_in_libcosim(system_dir, step: float, stop_time: float):
+    """Run an exported system in libcosim (libcosimpy); return (times [s], omega [rad/s]) after every step."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    system_dir = Path(system_dir)
+    execution = CosimExecution.from_osp_config_file(str(system_dir / SYSTEM_FILE))
+    manager = CosimManipulator.create_scenario_manager()
+    execution.add_manipulator(manager)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = execution.slave_index_from_instance_name(PLANT)
+    omega_vr = next(v.reference for v in execution.slave_variables(index) if v.name.decode() == "omega")
+    if not execution.load_scenario(manager, str(system_dir / SCENARIO_FILE)):
+        raise RuntimeError("libcosim did not load the scenario")
+    nanoseconds = int(round(step * 1e9))
+    times, omega = [], []
+    for k in range(1, int(round(stop_time / step)) + 1):  # the first step initializes
+        if not execution.step():
+            raise RuntimeError(f"libcosim's step {k} failed")
+        times.append(k * nanoseconds / 1e9)
+        omega.append(observer.last_real_values(index, [omega_vr])[0])
+    return times, omega
