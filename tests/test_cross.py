@@ -27,19 +27,22 @@ def required_functions() -> list[str]:
     return sorted(set(re.findall(r"#define (fmi2\w+)\s+fmi2FullName", header)))
 
 
-@pytest.fixture(scope="module")
-def multi_platform_fmu(fmu_cache):
-    return build_fmu(platforms=ALL_PLATFORMS)
+@pytest.fixture(scope="module", params=["plant", "controller"])
+def multi_platform_fmu(fmu_cache, request):
+    """The plant FMU and the controller FMU, each with all five platforms."""
+    from fmu.models import model_named
+
+    return build_fmu(platforms=ALL_PLATFORMS, model=model_named(request.param))
 
 
 def binary(fmu_path, platform):
-    return zipfile.ZipFile(fmu_path).read(f"binaries/{platform}/SphericalRobot{SUFFIX[platform]}")
+    return zipfile.ZipFile(fmu_path).read(f"binaries/{platform}/{fmu_path.stem}{SUFFIX[platform]}")
 
 
 def test_one_fmu_carries_all_five_and_validates(multi_platform_fmu):
     names = zipfile.ZipFile(multi_platform_fmu).namelist()
     # beyond x86, FMI 2.0.4 names the folders by FMI 3.0's platform tuples
-    assert {f"binaries/{p}/SphericalRobot{SUFFIX[p]}" for p in ALL_PLATFORMS} <= set(names)
+    assert {f"binaries/{p}/{multi_platform_fmu.stem}{SUFFIX[p]}" for p in ALL_PLATFORMS} <= set(names)
     assert not [n for n in names if n.endswith((".lib", ".pdb"))]
     assert validate_fmu(str(multi_platform_fmu)) == []
 

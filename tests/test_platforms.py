@@ -6,7 +6,9 @@ Tolerances, and why: the aarch64-linux binary and the native one both use glibc'
 without fused multiply-adds (-ffp-contract=off), so their output is identical to the last digit. The
 Windows DLL calls the Windows C runtime's sin and cos (mingw-w64's, which zig links), which round a few
 arguments differently from glibc's in the last bit; over 3,000 RK4 steps that stays below 1e-13 relative
-(measured: 2.9e-14), so Windows is compared at 1e-12 relative (1e-14 absolute near zero).
+(measured: 2.9e-14), so Windows is compared at 1e-12 relative (1e-14 absolute near zero); the controller
+FMU's learning feeds exp's last bit back into its memberships: 6.4e-12 relative after 3,000 steps (measured),
+compared at 1e-10.
 The darwin binaries have no runner here (no macOS, no Darwin user-mode emulator): they are inspected only
 (tests/test_cross.py).
 """
@@ -53,15 +55,20 @@ def runner_or_skip(platform):
                     "libc6-arm64-cross")
 
 
-@pytest.fixture(scope="module", params=[2, 3], ids=["fmi2", "fmi3"])
+@pytest.fixture(scope="module", params=[(2, "plant"), (3, "plant"), (2, "controller"), (3, "controller")],
+                ids=["fmi2", "fmi3", "fmi2-controller", "fmi3-controller"])
 def unpacked(request, fmu_cache, tmp_path_factory):
-    """(folder, GUID or instantiation token, FMI version) of an unpacked FMU with the three runnable binaries."""
-    version = request.param
-    fmu = build_fmu(platforms=("linux64", "win64", "aarch64-linux"), fmi_version=version)
-    root = tmp_path_factory.mktemp(f"platforms-fmi{version}")
+    """(folder, GUID or instantiation token, FMI version, model name) of an unpacked FMU with the three runnable
+    binaries: the plant's, or the controller's (whose importer sequence is its own, see tests/importer)."""
+    from fmu.models import model_named
+
+    version, which = request.param
+    model = model_named(which)
+    fmu = build_fmu(platforms=("linux64", "win64", "aarch64-linux"), fmi_version=version, model=model)
+    root = tmp_path_factory.mktemp(f"platforms-fmi{version}-{which}")
     with zipfile.ZipFile(fmu) as archive:
         archive.extractall(root)
-    return root, read_model_description(str(fmu)).guid, version
+    return root, read_model_description(str(fmu)).guid, version, model.name
 
 
 @pytest.fixture(scope="module")
@@ -117,17 +124,24 @@ def differences(reference: str, other: str, rtol: float, atol: float) -> list[st
 
 
 TOLERANCE = {"linux64": (0.0, 0.0), "aarch64-linux": (0.0, 0.0), "win64": (1e-12, 1e-14)}
+# The controller's learning feeds every step's exp() back into its memberships, so the Windows runtime's
+# last-bit differences in exp grow over 3,000 steps to 6.4e-12 relative (measured): compared at 1e-10.
+CONTROLLER_TOLERANCE = {**TOLERANCE, "win64": (1e-10, 1e-12)}
 
 
-def library_of(root: Path, platform: str, version: int) -> Path:
-    return root / "binaries" / FOLDERS[version][platform] / f"SphericalRobot{RUNS[platform][2]}"
+def tolerance(name: str, platform: str) -> tuple[float, float]:
+    return (TOLERANCE if name == "SphericalRobot" else CONTROLLER_TOLERANCE)[platform]
+
+
+def library_of(root: Path, platform: str, version: int, name: str) -> Path:
+    return root / "binaries" / FOLDERS[version][platform] / f"{name}{RUNS[platform][2]}"
 
 
 @pytest.fixture(scope="module")
 def native_output(unpacked, tmp_path_factory):
-    root, guid, version = unpacked
+    root, guid, version, name = unpacked
     exe = build_importer(root, "linux64", tmp_path_factory.mktemp("importer"), version)
-    done = run_importer("linux64", exe, library_of(root, "linux64", version), guid)
+    done = run_importer("linux64", exe, library_of(root, "linux64", version, name), guid)
     assert done.returncode == 0 and done.stdout.endswith("done\n"), done.stdout + done.stderr
     return done.stdout
 
@@ -138,7 +152,9 @@ def test_native_output_is_the_fmpy_result(unpacked, native_output):
     import numpy as np
     from fmpy import simulate_fmu
 
-    root, _, version = unpacked
+    root, _, version, name = unpacked
+    if name != "SphericalRobot":
+        return check_controller_reference(native_output, version)
     assert len(native_output.splitlines()) == 107
     # before the damping change at 1.5 s, a plain FMPy run with the same torques gives the same omega
     line = [line for line in native_output.splitlines() if line.startswith("cs step 1500 outputs")][0]
@@ -155,21 +171,55 @@ def test_native_output_is_the_fmpy_result(unpacked, native_output):
 
 
 NATIVE: dict[int, list[str]] = {}
+NATIVE_CONTROLLER: dict[int, list[str]] = {}
+
+
+def controller_inputs(k: int) -> tuple[float, float]:
+    """tests/importer/common.h's controller_inputs, in Python's doubles (exp and sin of glibc, as the importer's)."""
+    import math
+
+    reference = 2.0 if k >= 1000 else 1.0
+    return reference, reference * (1.0 - math.exp(-0.004 * (k % 1000))) + 0.05 * math.sin(0.03 * k)
+
+
+def check_controller_reference(native_output: str, version: int) -> None:
+    """The controller importer's numbers are the readable Python controller's, exactly; the state restored is the
+    state saved; FMI 3.0 prints what FMI 2.0 prints."""
+    from controller import ControllerConfig, make_controller
+
+    lines = native_output.splitlines()
+    assert "model exchange refused 1" in lines and "state restored identical 1" in lines
+    python, outputs = make_controller(ControllerConfig()), {}
+    for k in range(3000):
+        result = python.step(*controller_inputs(k), 1e-3)
+        if k % 100 == 99:
+            outputs[k + 1] = [float(v) for v in result]
+    printed = {int(line.split()[2]): [float(v) for v in line.split()[4:]] for line in lines
+               if line.startswith("cs step")}
+    assert printed == outputs
+    again = make_controller(ControllerConfig())
+    for k in range(1001):
+        result = again.step(*controller_inputs(k), 1e-3)
+    line = next(line for line in lines if line.startswith("state deserialized step 1001"))
+    assert [float(v) for v in line.split()[5:]] == [float(v) for v in result]
+    NATIVE_CONTROLLER[version] = lines[1:]
+    if len(NATIVE_CONTROLLER) == 2:
+        assert NATIVE_CONTROLLER[2] == NATIVE_CONTROLLER[3]
 
 
 @pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])
 def test_binary_on_its_platform_prints_the_native_numbers(unpacked, native_output, wine_prefix, tmp_path, platform):
     runner_or_skip(platform)
-    root, guid, version = unpacked
+    root, guid, version, name = unpacked
     exe = build_importer(root, platform, tmp_path, version)
-    done = run_importer(platform, exe, library_of(root, platform, version), guid, wine_prefix)
+    done = run_importer(platform, exe, library_of(root, platform, version, name), guid, wine_prefix)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    rtol, atol = TOLERANCE[platform]
+    rtol, atol = tolerance(name, platform)
     assert differences(native_output, done.stdout, rtol, atol) == []
 
 
 def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: str | None = None,
-                   wrapper_name: str = "fmi2_wrapper.c") -> Path:
+                   wrapper_name: str = "fmi2_wrapper.c", name: str = "SphericalRobot") -> Path:
     """The FMU's own sources, built for `platform` as the FMU's binary is, with a defect put in: -D defines, or
     the FMI function `rename` defined under another name (so the library lacks that export)."""
     from fmu.build import PLATFORMS, ZIG_FLAGS
@@ -181,7 +231,7 @@ def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: 
         text = wrapper.read_text()
         assert f"{rename}(" in text
         wrapper.write_text(text.replace(f"{rename}(", f"renamed_{rename}("))
-    library = out / f"SphericalRobot{RUNS[platform][2]}"
+    library = out / f"{name}{RUNS[platform][2]}"
     cmd = [*zig_command(), "-target", PLATFORMS[platform][0], *ZIG_FLAGS, *defines, "-I", str(sources),
            "-o", str(library), str(sources / "all.c")]
     done = subprocess.run(cmd, capture_output=True, text=True)
@@ -193,18 +243,19 @@ def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: 
 def test_a_broken_binary_is_caught(unpacked, native_output, wine_prefix, tmp_path, platform):
     """Not vacuous: a binary with the wrong export list fails the run; one that computes wrongly fails the compare."""
     runner_or_skip(platform)
-    root, guid, version = unpacked
+    root, guid, version, name = unpacked
     exe = build_importer(root, platform, tmp_path, version)
     do_step = f"fmi{version}DoStep"
     wrong_exports = broken_library(root, platform, tmp_path / "exports", rename=do_step,
-                                   wrapper_name=f"fmi{version}_wrapper.c")
+                                   wrapper_name=f"fmi{version}_wrapper.c", name=name)
     done = run_importer(platform, exe, wrong_exports, guid, wine_prefix)
     assert done.returncode == 1 and f"missing export {do_step}" in done.stdout
-    # A model that mixes up sin and cos loads and runs, and gives other numbers.
-    wrong_model = broken_library(root, platform, tmp_path / "model", "-Dsin=cos")
+    # A model that mixes up sin and cos (the controller: exp and exp2) loads and runs, and gives other numbers.
+    mix_up = "-Dsin=cos" if name == "SphericalRobot" else "-Dexp=exp2"
+    wrong_model = broken_library(root, platform, tmp_path / "model", mix_up, name=name)
     done = run_importer(platform, exe, wrong_model, guid, wine_prefix)
     assert done.returncode == 0
-    assert differences(native_output, done.stdout, *TOLERANCE[platform])
+    assert differences(native_output, done.stdout, *tolerance(name, platform))
 
 
 def test_differences_reads_labels_and_numbers():

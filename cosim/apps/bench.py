@@ -285,6 +285,12 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True)  # built once, outside the timing
     t, _ = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True), repeats)
     rows["(b2) CS master with the compiled controller (--compiled-controller)"] = t / steps
+    from fmu import build_fmu
+    from fmu.controller_model import controller_model
+
+    controller_fmu = build_fmu(model=controller_model())  # built once, outside the timing
+    t, _ = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs", controller_fmu=controller_fmu), repeats)
+    rows["(b3) CS master with the controller FMU (--controller-fmu)"] = t / steps
     t, _ = _best(_controller_alone(steps), repeats)
     rows["(c) controller step alone"] = t / steps
     t, _ = _best(_numpy_controller_alone(steps), 1)
@@ -334,6 +340,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
                     "--out", str(out), "--fmu", str(fmu_path)]
         simulate_process = _process(simulate, repeats, env)
         compiled_process = _process(simulate + ["--compiled-controller"], repeats, env)
+        fmu_controller_process = _process(simulate + ["--controller-fmu", str(controller_fmu)], repeats, env)
         one_step = Path(d) / "one.toml"
         one_step.write_text("[simulation]\nstop_time = 0.001\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n")
         startup = _process([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", str(one_step), "--controller",
@@ -354,6 +361,9 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
           f"{simulate_process / numpy_process:.3f} of the NumPy process |", file=stream)
     print(f"| the same with `--compiled-controller` | {compiled_process:.3f} | {compiled_process / numpy_process:.3f} "
           f"of the NumPy process, {compiled_process / fmpy_process:.3f} of the FMPy loop |", file=stream)
+    print(f"| the same with `--controller-fmu FNNController.fmu` | {fmu_controller_process:.3f} | "
+          f"{fmu_controller_process / numpy_process:.3f} of the NumPy process, "
+          f"{fmu_controller_process / fmpy_process:.3f} of the FMPy loop |", file=stream)
     print(f"| `python -m cosim.apps.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
     print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
           f"{startup / simulate_process:.3f} of a paper run |", file=stream)

@@ -55,6 +55,15 @@ static size_t refs_of_kind(int kind, unsigned int *refs) {
 }
 
 
+#ifdef MODEL_DISCRETE
+/* The controller importers' inputs at step k: a reference step at 1 s, a measured rolling rate that
+ * follows it with a lag and a ripple. */
+static void controller_inputs(int k, double u[2]) {
+    u[0] = k >= 1000 ? 2.0 : 1.0;
+    u[1] = (k >= 1000 ? 2.0 : 1.0) * (1.0 - exp(-0.004 * (k % 1000))) + 0.05 * sin(0.03 * k);
+}
+#endif
+
 /* A call that must return OK (status 0 in both FMI versions), or the run stops naming it. */
 #define CHECK(call)                                                            \
     do {                                                                       \

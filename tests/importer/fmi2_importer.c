@@ -9,6 +9,9 @@
  * that two runs of the same binary or two binaries of the same sources can be compared
  * line by line. Value references and variable kinds come from the FMU's own generated
  * sources/model_config.h (the one variable table), so this file names no variable by number.
+ * Built against a discrete model (the controller FMU: MODEL_DISCRETE in its model_config.h), it checks
+ * that Model Exchange is refused and runs a Co-Simulation under fixed reference and measurement
+ * sequences instead, with an FMU state saved at 1 s, restored and serialized at the end.
  * Exit status: 0 done, 1 a call failed (the line names it), 2 usage.
  */
 #include <stdarg.h>
@@ -46,12 +49,6 @@ int main(int argc, char **argv) {
     BIND(fmi2Terminate);
     BIND(fmi2SetReal);
     BIND(fmi2GetReal);
-    BIND(fmi2EnterContinuousTimeMode);
-    BIND(fmi2SetTime);
-    BIND(fmi2SetContinuousStates);
-    BIND(fmi2GetContinuousStates);
-    BIND(fmi2GetDerivatives);
-    BIND(fmi2GetDirectionalDerivative);
     BIND(fmi2GetFMUstate);
     BIND(fmi2SetFMUstate);
     BIND(fmi2FreeFMUstate);
@@ -59,11 +56,74 @@ int main(int argc, char **argv) {
     BIND(fmi2SerializeFMUstate);
     BIND(fmi2DeSerializeFMUstate);
     BIND(fmi2DoStep);
+#ifndef MODEL_DISCRETE /* Model Exchange */
+    BIND(fmi2EnterContinuousTimeMode);
+    BIND(fmi2SetTime);
+    BIND(fmi2SetContinuousStates);
+    BIND(fmi2GetContinuousStates);
+    BIND(fmi2GetDerivatives);
+    BIND(fmi2GetDirectionalDerivative);
+#endif
     BIND(fmi2GetVersion);
     BIND(fmi2GetTypesPlatform);
 
     printf("version %s platform %s\n", fmi2GetVersion(), fmi2GetTypesPlatform());
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+#ifdef MODEL_DISCRETE
+    fmi2ValueReference outputs[NY];
+    refs_of_kind(KIND_OUTPUT, outputs);
+    const fmi2ValueReference inputs[2] = {(fmi2ValueReference)find("reference"),
+                                          (fmi2ValueReference)find("omega_measured")};
+    fmi2Component me = fmi2Instantiate("me", fmi2ModelExchange, guid, "", &callbacks, fmi2False, fmi2False);
+    printf("model exchange refused %d\n", me == NULL);
+    fmi2Component cs = fmi2Instantiate("cs", fmi2CoSimulation, guid, "", &callbacks, fmi2False, fmi2False);
+    if (!cs) {
+        printf("call failed: fmi2Instantiate(CoSimulation)\n");
+        return 1;
+    }
+    CHECK(fmi2SetupExperiment(cs, fmi2False, 0.0, 0.0, fmi2True, 3.0));
+    CHECK(fmi2EnterInitializationMode(cs));
+    CHECK(fmi2ExitInitializationMode(cs));
+    const double h = 1e-3;
+    fmi2FMUstate saved = NULL, restored = NULL;
+    double y[NY], at_save[NY];
+    for (int k = 0; k < 3000; k++) {
+        double u[2];
+        controller_inputs(k, u);
+        CHECK(fmi2SetReal(cs, inputs, 2, u));
+        CHECK(fmi2DoStep(cs, k * h, h, fmi2True));
+        if (k == 999) {
+            CHECK(fmi2GetFMUstate(cs, &saved));
+            CHECK(fmi2GetReal(cs, outputs, NY, at_save));
+        }
+        if (k % 100 == 99) {
+            CHECK(fmi2GetReal(cs, outputs, NY, y));
+            printf("cs step %d", k + 1);
+            print_values(" outputs", y, NY);
+        }
+    }
+    size_t size = 0;
+    CHECK(fmi2SerializedFMUstateSize(cs, saved, &size));
+    char *bytes = (char *)malloc(size);
+    CHECK(fmi2SerializeFMUstate(cs, saved, bytes, size));
+    CHECK(fmi2SetFMUstate(cs, saved));
+    CHECK(fmi2GetReal(cs, outputs, NY, y));
+    printf("state restored identical %d\n", memcmp(y, at_save, sizeof y) == 0);
+    CHECK(fmi2DeSerializeFMUstate(cs, bytes, size, &restored));
+    CHECK(fmi2SetFMUstate(cs, restored));
+    double u[2];
+    controller_inputs(1000, u);
+    CHECK(fmi2SetReal(cs, inputs, 2, u));
+    CHECK(fmi2DoStep(cs, 1.0, h, fmi2True)); /* from the state of 1 s again: step 1001 once more */
+    CHECK(fmi2GetReal(cs, outputs, NY, y));
+    print_values("state deserialized step 1001 outputs", y, NY);
+    printf("state serialized size %lu\n", (unsigned long)size);
+    free(bytes);
+    CHECK(fmi2FreeFMUstate(cs, &saved));
+    CHECK(fmi2FreeFMUstate(cs, &restored));
+    CHECK(fmi2Terminate(cs));
+    fmi2FreeInstance(cs);
+#else
     fmi2ValueReference states[NX], derivatives[NX], outputs[NY], known[NX + NU];
     refs_of_kind(KIND_STATE, states);
     refs_of_kind(KIND_DERIVATIVE, derivatives);
@@ -155,6 +215,7 @@ int main(int argc, char **argv) {
     }
     CHECK(fmi2Terminate(cs));
     fmi2FreeInstance(cs);
+#endif
     printf("done\n");
     return 0;
 }

@@ -2,6 +2,8 @@
  * through the FMI 3.0 API, printing the same lines (after its first), so that an FMI 3.0 binary can be
  * compared with the native one of its own version and with the FMI 2.0 build of the same model.
  *
+ * Built against a discrete model (MODEL_DISCRETE), its controller sequence is fmi2_importer.c's.
+ *
  * Usage: fmi3_importer LIBRARY INSTANTIATION_TOKEN
  * Exit status: 0 done, 1 a call failed (the line names it), 2 usage.
  */
@@ -30,16 +32,9 @@ int main(int argc, char **argv) {
     BIND(fmi3FreeInstance);
     BIND(fmi3EnterInitializationMode);
     BIND(fmi3ExitInitializationMode);
-    BIND(fmi3UpdateDiscreteStates);
-    BIND(fmi3EnterContinuousTimeMode);
     BIND(fmi3Terminate);
     BIND(fmi3SetFloat64);
     BIND(fmi3GetFloat64);
-    BIND(fmi3SetTime);
-    BIND(fmi3SetContinuousStates);
-    BIND(fmi3GetContinuousStates);
-    BIND(fmi3GetContinuousStateDerivatives);
-    BIND(fmi3GetDirectionalDerivative);
     BIND(fmi3GetFMUState);
     BIND(fmi3SetFMUState);
     BIND(fmi3FreeFMUState);
@@ -47,8 +42,74 @@ int main(int argc, char **argv) {
     BIND(fmi3SerializeFMUState);
     BIND(fmi3DeserializeFMUState);
     BIND(fmi3DoStep);
+#ifndef MODEL_DISCRETE /* Model Exchange */
+    BIND(fmi3UpdateDiscreteStates);
+    BIND(fmi3EnterContinuousTimeMode);
+    BIND(fmi3SetTime);
+    BIND(fmi3SetContinuousStates);
+    BIND(fmi3GetContinuousStates);
+    BIND(fmi3GetContinuousStateDerivatives);
+    BIND(fmi3GetDirectionalDerivative);
+#endif
 
     printf("version %s\n", fmi3GetVersion());
+#ifdef MODEL_DISCRETE
+    fmi3ValueReference outputs[NY];
+    refs_of_kind(KIND_OUTPUT, outputs);
+    const fmi3ValueReference inputs[2] = {(fmi3ValueReference)find("reference"),
+                                          (fmi3ValueReference)find("omega_measured")};
+    fmi3Instance me = fmi3InstantiateModelExchange("me", token, NULL, fmi3False, fmi3False, NULL, logger);
+    printf("model exchange refused %d\n", me == NULL);
+    fmi3Instance cs = fmi3InstantiateCoSimulation("cs", token, NULL, fmi3False, fmi3False, fmi3False, fmi3False, NULL,
+                                                  0, NULL, logger, NULL);
+    if (!cs) {
+        printf("call failed: fmi3InstantiateCoSimulation\n");
+        return 1;
+    }
+    CHECK(fmi3EnterInitializationMode(cs, fmi3False, 0.0, 0.0, fmi3True, 3.0));
+    CHECK(fmi3ExitInitializationMode(cs));
+    const double h = 1e-3;
+    fmi3FMUState saved = NULL, restored = NULL;
+    double y[NY], at_save[NY];
+    fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
+    fmi3Float64 last = 0.0;
+    for (int k = 0; k < 3000; k++) {
+        double u[2];
+        controller_inputs(k, u);
+        CHECK(fmi3SetFloat64(cs, inputs, 2, u, 2));
+        CHECK(fmi3DoStep(cs, k * h, h, fmi3True, &event, &stop, &early, &last));
+        if (k == 999) {
+            CHECK(fmi3GetFMUState(cs, &saved));
+            CHECK(fmi3GetFloat64(cs, outputs, NY, at_save, NY));
+        }
+        if (k % 100 == 99) {
+            CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+            printf("cs step %d", k + 1);
+            print_values(" outputs", y, NY);
+        }
+    }
+    size_t size = 0;
+    CHECK(fmi3SerializedFMUStateSize(cs, saved, &size));
+    fmi3Byte *bytes = (fmi3Byte *)malloc(size);
+    CHECK(fmi3SerializeFMUState(cs, saved, bytes, size));
+    CHECK(fmi3SetFMUState(cs, saved));
+    CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+    printf("state restored identical %d\n", memcmp(y, at_save, sizeof y) == 0);
+    CHECK(fmi3DeserializeFMUState(cs, bytes, size, &restored));
+    CHECK(fmi3SetFMUState(cs, restored));
+    double u[2];
+    controller_inputs(1000, u);
+    CHECK(fmi3SetFloat64(cs, inputs, 2, u, 2));
+    CHECK(fmi3DoStep(cs, 1.0, h, fmi3True, &event, &stop, &early, &last)); /* from the state of 1 s again */
+    CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+    print_values("state deserialized step 1001 outputs", y, NY);
+    printf("state serialized size %lu\n", (unsigned long)size);
+    free(bytes);
+    CHECK(fmi3FreeFMUState(cs, &saved));
+    CHECK(fmi3FreeFMUState(cs, &restored));
+    CHECK(fmi3Terminate(cs));
+    fmi3FreeInstance(cs);
+#else
     fmi3ValueReference states[NX], derivatives[NX], outputs[NY], known[NX + NU];
     refs_of_kind(KIND_STATE, states);
     refs_of_kind(KIND_DERIVATIVE, derivatives);
@@ -145,6 +206,7 @@ int main(int argc, char **argv) {
     }
     CHECK(fmi3Terminate(cs));
     fmi3FreeInstance(cs);
+#endif
     printf("done\n");
     return 0;
 }
