@@ -197,3 +197,50 @@ def test_build_controller_fmu_command(fmu_cache, tmp_path, capsys):
     capsys.readouterr()
     assert main(["build-controller-fmu", "--out", str(tmp_path), "--sets", "3by3"]) == 2
     assert "--sets" in capsys.readouterr().err
+
+
+def test_the_fmu_suite_covers_the_controller(controller_fmu):
+    """The bad-call battery of tests/test_fmu.py, on the controller: null pointers, unknown references, calls
+    out of the state machine, an FMU state that reproduces the rest of a run, even in another instance."""
+    import ctypes
+
+    from tests.fmi_low_level import Opened
+    from tests.test_fmu import ERROR, expect_status
+
+    cs = Opened(str(controller_fmu), "CS").instantiate()
+    other = Opened(str(controller_fmu), "CS").instantiate()
+    try:
+        fmu = cs.fmu
+        expect_status(cs, ERROR, fmu.doStep, 0.0, 1e-3, match="not allowed in the current state")
+        cs.initialize()
+        expect_status(cs, ERROR, fmu.fmi2GetReal, fmu.component, None, 1, None, match="must not be NULL")
+        expect_status(cs, ERROR, fmu.getReal, [999], match="unknown value reference 999")
+        expect_status(cs, ERROR, fmu.doStep, 0.5, 1e-3, match="does not match the FMU's time")
+        expect_status(cs, ERROR, fmu.doStep, 0.0, -1e-3, match="not a positive finite number")
+        seed = (ctypes.c_double * 1)(1.0)
+        unknown, known = (ctypes.c_uint * 1)(cs.vr["tau"]), (ctypes.c_uint * 1)(cs.vr["reference"])
+        expect_status(cs, ERROR, fmu.fmi2GetDirectionalDerivative, fmu.component, unknown, 1, known, 1, seed,
+                      (ctypes.c_double * 1)(), match="not provided")
+        inputs, outputs = [cs.vr[n] for n in INPUT_NAMES], [cs.vr[n] for n in OUTPUT_NAMES]
+
+        def steps(opened, start, n):
+            out = []
+            for k in range(start, start + n):
+                opened.fmu.setReal(inputs, [1.0 + (k >= 300), 0.8 * np.sin(0.01 * k)])
+                opened.fmu.doStep(k * 1e-3, 1e-3)
+                out.append(opened.fmu.getReal(outputs))
+            return out
+
+        steps(cs, 0, 200)
+        state = fmu.getFMUstate()
+        first = steps(cs, 200, 300)
+        fmu.setFMUstate(state)
+        assert steps(cs, 200, 300) == first
+        blob = fmu.serializeFMUstate(state)
+        fmu.freeFMUstate(state)
+        other.initialize()
+        other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
+        assert steps(other, 200, 300) == first
+    finally:
+        cs.close()
+        other.close()
