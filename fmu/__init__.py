@@ -1,4 +1,5 @@
-"""FMI 2.0 export of the plant: `SphericalRobot.fmu`, Model Exchange and Co-Simulation.
+"""FMI 2.0 and 3.0 export: the plant, `SphericalRobot.fmu` (Model Exchange and Co-Simulation), and the
+controller, `FNNController.fmu` (Co-Simulation; `build_fmu(model=fmu.controller_model.controller_model())`).
 
 `build_fmu()` returns a current FMU from the cache, building it from CasADi-generated C
 when the model or the wrapper changed. The names below load `fmu.build` on first use, so
