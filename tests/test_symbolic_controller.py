@@ -107,4 +107,4 @@ def test_the_compiled_controller_refuses_what_it_cannot_do(fmu_path, tmp_path, c
 
     assert main(["simulate", "--scenario", "nominal", "--controller", "pid-fnn", "--out", str(tmp_path / "r.csv"),
                  "--fmu", str(fmu_path), "--compiled-controller", "--log-parameters"]) == 2
-    assert "--log-parameters: the compiled controller" in capsys.readouterr().err
+    assert "--log-parameters: a compiled controller" in capsys.readouterr().err
