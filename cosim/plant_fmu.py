@@ -197,8 +197,9 @@ def _read_model_description(path: Path):
         head = archive.open("modelDescription.xml").read(4096).decode("utf-8", "replace")
     version = re.search(r'fmiVersion\s*=\s*"([^"]*)"', head)
     if version and not version.group(1).startswith("2."):
+        command = "build-controller-fmu" if "FNNController" in head else "build-fmu"
         raise FMUError(f"{path}: is an FMI {version.group(1)} FMU; the master drives FMI 2.0 (build one with "
-                       "'spherebot build-fmu --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
+                       f"'spherebot {command} --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
     try:
         return read_model_description(str(path), validate=False)
     except Exception as exc:  # FMPy raises assorted errors for unreadable XML

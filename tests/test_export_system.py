@@ -48,3 +48,79 @@ def test_the_export_names_its_parts(fmu_path, tmp_path, capsys):
     assert main(["export-system", "--scenario", "nominal", "--controller", "pid", "--out", str(refused),
                  "--fmu", str(fmu_path), "--controller-fmu", str(fmu_path)]) == 2
     assert "not FNNController" in capsys.readouterr().err and not refused.exists()
+
+
+CUSTOM = """
+[simulation]
+stop_time = 6.0
+step = 0.002
+[reference]
+steps = [[0.0, 0.5], [2.0, -1.0], [4.0, 1.5]]
+[damping]
+steps = [[3.0, 0.4]]
+[plant]
+m_p = 1.5
+zeta = 0.1
+[initial]
+theta_dot = 0.3
+[controller]
+learning_rate = 50.0
+n_error_sets = 2
+"""
+
+
+def test_libcosim_is_a_jacobi_master_on_a_nanosecond_clock(fmu_path, tmp_path):
+    """What libcosim does, exactly: both FMUs step from t_k to t_k+1 at once, then outputs pass to inputs; times
+    count integer nanoseconds, t_k = k ns / 1e9, and each step is h_k = t_k+1 - t_k (an ulp off h now and
+    then). Both FMUs driven that way by hand give libcosim's omega bit for bit, so every initial value and
+    event of the export is right. Our master's h is constant: a loop whose learning amplifies those ulps
+    drifts apart (here by about 3e-6 rad/s in 6 s), the paper's runs stay within 1e-11."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from cosim.plant_fmu import logging_callbacks
+    from fmu.controller_model import parameter_values
+
+    (tmp_path / "custom.toml").write_text(CUSTOM)
+    s = load_scenario(str(tmp_path / "custom.toml"))
+    out = tmp_path / "system"
+    assert main(["export-system", "--scenario", str(tmp_path / "custom.toml"), "--controller", "pd-fnn", "--out",
+                 str(out), "--fmu", str(fmu_path)]) == 0
+    _, omega = run_in_libcosim(out, s.step, s.stop_time)
+    kept = []
+
+    def opened(path, values):
+        md = read_model_description(str(path))
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
+        kept.append(logging_callbacks([]))
+        fmu.instantiate(callbacks=kept[-1])
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        fmu.setReal([vr[k] for k in values], list(values.values()))
+        fmu.exitInitializationMode()
+        return fmu, vr
+
+    plant, pv = opened(out / "SphericalRobot.fmu", {**s.plant, **s.initial, "zeta": s.initial_zeta()})
+    controller, cv = opened(out / "FNNController_2x3.fmu",
+                            {**parameter_values(s.controller_config("pd-fnn")), "reference": s.reference[0][1]})
+    events = [(t, controller, cv["reference"], v) for t, v in s.reference[1:]]
+    events += [(t, plant, pv["zeta"], v) for t, v in s.damping]
+    ns, by_hand = int(round(s.step * 1e9)), []
+    tau, w = controller.getReal([cv["tau"]])[0], plant.getReal([pv["omega"]])[0]
+    for k in range(int(round(s.stop_time / s.step))):
+        t = k * ns / 1e9
+        for when, fmu, vr, value in events:
+            if abs(when - t) < 1e-12:
+                fmu.setReal([vr], [value])
+        plant.setReal([pv["tau"]], [tau])
+        controller.setReal([cv["omega_measured"]], [w])
+        h = (k + 1) * ns / 1e9 - t
+        plant.doStep(t, h)
+        controller.doStep(t, h)
+        w, tau = plant.getReal([pv["omega"]])[0], controller.getReal([cv["tau"]])[0]
+        by_hand.append(w)
+    assert by_hand == omega
+    ours = run(s, "pd-fnn", fmu_path, "cs", coupling="delayed").array("omega")[1:]
+    assert 0 < np.max(np.abs(ours - np.array(omega))) < 1e-4

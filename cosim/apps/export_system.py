@@ -10,7 +10,9 @@ their times, the end at stop_time). libcosim (`cosim` or libcosimpy) runs it as
 Coupling: libcosim steps every simulator from t to t + h, then passes outputs to inputs; so the
 torque computed from the sample at t reaches the plant for [t + h, t + 2 h] (0 over the first
 step). `spherebot simulate --coupling delayed` is our master under the same coupling, and its
-omega equals libcosim's (tests/test_export_system.py).
+omega equals libcosim's within 3e-12 rad/s in the paper's runs (tests/test_export_system.py; libcosim's
+step lengths are differences of nanosecond times, an ulp off h now and then, which a sensitive
+learning loop amplifies).
 """
 
 from __future__ import annotations
