@@ -1,4 +1,4 @@
-"""Build an FMU (SphericalRobot.fmu, FNNController.fmu): generate the C, compile it, package it; cached by content hash."""
+"""Build an FMU (SphericalRobot.fmu, FNNController.fmu): generate the C, compile, package; cached by content hash."""
 
 from __future__ import annotations
 

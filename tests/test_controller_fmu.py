@@ -68,7 +68,8 @@ def test_the_controller_fmu_validates(fmu_cache, fmi_version, sets):
     path = build_fmu(model=controller_model(*sets), fmi_version=fmi_version)
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
-    assert md.modelExchange is None and md.coSimulation is not None and not md.coSimulation.providesDirectionalDerivative
+    assert md.modelExchange is None and md.coSimulation is not None
+    assert not md.coSimulation.providesDirectionalDerivative
     names = {v.name: v for v in md.modelVariables}
     assert [v.name for v in md.modelVariables if v.causality == "input"] == list(INPUT_NAMES)
     assert [v.name for v in md.modelVariables if v.causality == "output"] == list(OUTPUT_NAMES)
