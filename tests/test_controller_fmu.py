@@ -27,9 +27,12 @@ from tests.test_symbolic_controller import CASES, closed_loop_inputs
 
 @pytest.fixture(scope="session")
 def controller_fmu(fmu_cache):
+    import os
+
     from fmu import build_fmu
 
-    return build_fmu(model=controller_model())
+    # SPHEREBOT_TEST_SANITIZED=1: against the ASan/UBSan build (see tests/test_sanitizers.py)
+    return build_fmu(model=controller_model(), sanitize=os.environ.get("SPHEREBOT_TEST_SANITIZED") == "1")
 
 
 class Driven:
@@ -85,8 +88,12 @@ def test_the_fmu_computes_the_python_controllers_numbers(fmu_path, fmu_cache, sc
     controller's: the FMU's C is the symbolic step's, compiled without fused multiply-adds."""
     from fmu import build_fmu
 
+    import os
+
     config, reference, measured = closed_loop_inputs(fmu_path, scenario, kind, settings)
-    path = build_fmu(model=controller_model(config.n_error_sets, config.n_error_rate_sets))
+    path = build_fmu(model=controller_model(config.n_error_sets, config.n_error_rate_sets),
+                     sanitize=os.environ.get("SPHEREBOT_TEST_SANITIZED") == "1" and (config.n_error_sets,
+                                                                                  config.n_error_rate_sets) == (3, 3))
     python, driven = make_controller(config), Driven(path, config)
     assert driven.outputs() == [0.0] * 5  # before the first doStep
     worst = 0.0
