@@ -35,7 +35,8 @@ class RunFile:
         """'scenario, controller' from the sidecar; the file's stem without one."""
         if self.sidecar.get("scenario") and self.sidecar.get("controller"):
             name = self.sidecar["controller"].upper().replace("-FNN", " + FNN")
-            return f"{self.sidecar['scenario'].get('name', self.path.stem)}, {name}"
+            delayed = ", delayed coupling" if self.sidecar.get("coupling") == "delayed" else ""
+            return f"{self.sidecar['scenario'].get('name', self.path.stem)}, {name}{delayed}"
         return self.path.stem
 
     def parameter(self, name: str) -> float:

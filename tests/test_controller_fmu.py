@@ -183,6 +183,13 @@ def test_simulate_with_the_controller_fmu(fmu_path, controller_fmu, tmp_path, ca
     assert a.read_bytes() == b.read_bytes()
     meta = json.loads(b.with_suffix(".json").read_text())
     assert meta["controller_fmu"]["path"] == str(controller_fmu) and meta["coupling"] == "immediate"
+    delayed = tmp_path / "delayed.csv"
+    assert main(["simulate", "--scenario", "damping-steps", "--controller", "pid-fnn", "--out", str(delayed),
+                 "--fmu", str(fmu_path), "--coupling", "delayed"]) == 0
+    from cosim.runfile import read_run
+
+    assert read_run(delayed).label == "damping-steps, PID + FNN, delayed coupling"
+    assert read_run(b).label == "damping-steps, PID + FNN" and read_run(delayed).has("tau_applied")
     capsys.readouterr()
     bad = tmp_path / "bad.csv"
     for extra, words in ((["--controller-fmu", str(fmu_path)], "not FNNController"),
