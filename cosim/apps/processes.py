@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing.context
+import os
 import signal
 
 
@@ -41,7 +42,11 @@ class _DeafSpawnContext(multiprocessing.context.SpawnContext):
 
 
 def _exit_on_terminate(signum, frame):
-    raise SystemExit(128 + signum)  # unwinds: a figure half-saved removes its temporary file
+    # Being stopped, a worker has nothing to say: the traceback of wherever the signal landed (inside an
+    # import, say) would only be noise on the terminal. SystemExit unwinds: a figure half-saved removes its
+    # temporary file.
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 2)
+    raise SystemExit(128 + signum)
 
 
 def _worker_start():
