@@ -16,7 +16,7 @@ from .variables import INPUTS, OUTPUT_NAMES, STATES
 __all__ = ["model_functions", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
 
 _MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
-                 "flag": "MINIMUM_FLAG"}
+                 "flag": "MINIMUM_FLAG", "built": "MINIMUM_BUILT"}
 
 
 def model_functions() -> dict[str, ca.Function]:
@@ -129,7 +129,7 @@ def generate_config_header(guid: str, model=None) -> str:
         *(f"#define CASADI_{k.upper()} {v}" for k, v in sizes.items()),
         "",
         "enum { KIND_STATE, KIND_DERIVATIVE, KIND_INPUT, KIND_PARAMETER, KIND_OUTPUT, KIND_INDEPENDENT };",
-        "enum { MINIMUM_NONE, MINIMUM_POSITIVE, MINIMUM_NON_NEGATIVE, MINIMUM_FLAG };",
+        "enum { MINIMUM_NONE, MINIMUM_POSITIVE, MINIMUM_NON_NEGATIVE, MINIMUM_FLAG, MINIMUM_BUILT };",
         "",
         "static const int VAR_KIND[N_VARIABLES] = {"
         + ", ".join(f"KIND_{v.kind.upper()}" for v in variables) + "};",

@@ -7,8 +7,9 @@ are `ControllerConfig`'s. This module lays them out for `FNNController.fmu`:
 - inputs `reference` and `omega_measured` [rad/s]; outputs `tau`, `tau_c`, `tau_n` [N.m], `error`
   [rad/s] and `error_rate` [rad/s2]; every numeric setting a parameter, the kind as the flags
   `uses_fnn` and `uses_integral`, the width law as `per_set_widths`; the network's shape (I x J
-  membership functions) is fixed when the FMU is built (3 x 3 is `FNNController`, others carry
-  their shape in the model's name);
+  membership functions, `n_error_sets` and `n_error_rate_sets`) is fixed when the FMU is built:
+  parameters with min = max = the built value (3 x 3 is `FNNController`, others carry their shape
+  in the model's name);
 - the memory x = (z, held outputs): z is the controller's whole state (`state_layout`, visible as
   discrete local variables: the FNN's centres, widths and consequents among them), then the five
   outputs of the last step.
@@ -37,7 +38,8 @@ __all__ = ["CONTROLLER_NAME", "OUTPUT_NAMES", "INPUT_NAMES", "PARAMETER_NAMES", 
 CONTROLLER_NAME = "FNNController"
 INPUT_NAMES = ("reference", "omega_measured")
 OUTPUT_NAMES = ("tau", "tau_c", "tau_n", "error", "error_rate")  # the order of step_function's results
-PARAMETER_NAMES = SETTING_NAMES + ("error_range", "error_rate_range")  # the first ones are step_function's p
+# The first ones are step_function's p; the network's shape last, fixed at build (the FMU refuses another value).
+PARAMETER_NAMES = SETTING_NAMES + ("error_range", "error_rate_range", "n_error_sets", "n_error_rate_sets")
 
 _INPUTS = {"reference": ("rad/s", "reference rolling rate omega_d, sampled at the start of each doStep"),
            "omega_measured": ("rad/s", "measured rolling rate omega (the plant's output), sampled at the start "
@@ -50,7 +52,8 @@ _OUTPUTS = {"tau": ("N.m", "torque command tau = tau_c - tau_n, held from the en
 _PARAMETER_UNITS = {"k_p": "N.m.s/rad", "k_d": "N.m.s2/rad", "pi_proportional": "1", "pi_integral": "1/s",
                     "learning_rate": "N.m/s", "delta": "N.m", "derivative_time_constant": "s", "sigma_floor": "1",
                     "learning_dead_zone": "N.m", "per_set_widths": "1", "uses_fnn": "1", "uses_integral": "1",
-                    "error_range": "rad/s", "error_rate_range": "rad/s2"}
+                    "error_range": "rad/s", "error_rate_range": "rad/s2", "n_error_sets": "1",
+                    "n_error_rate_sets": "1"}
 _FLAGS = {"per_set_widths": "1: the per-set width law; 0: the printed one (width_law)",
           "uses_fnn": "1: the FNN acts and learns (kinds pd-fnn, pid-fnn); 0: the conventional controller alone",
           "uses_integral": "1: PID, the PI block in series with PD (kinds pid, pid-fnn); 0: PD"}
@@ -70,7 +73,8 @@ def parameter_values(config: ControllerConfig) -> dict[str, float]:
     from controller.symbolic import settings_vector
 
     values = dict(zip(SETTING_NAMES, settings_vector(config)))
-    values.update(error_range=config.error_range, error_rate_range=config.error_rate_range)
+    values.update(error_range=config.error_range, error_rate_range=config.error_rate_range,
+                  n_error_sets=float(config.n_error_sets), n_error_rate_sets=float(config.n_error_rate_sets))
     return values
 
 
@@ -81,6 +85,8 @@ def _setting_doc(name: str) -> tuple[str | None, str]:
     if name in _FLAGS:
         return "flag", _FLAGS[name]
     rule = meta[name]["rule"]
+    if rule == "count":
+        return "built", f"{meta[name]['doc']}: fixed when the FMU is built (spherebot build-controller-fmu --sets IxJ)"
     return (rule if rule in ("positive", "non-negative") else None), meta[name]["doc"]
 
 

@@ -36,6 +36,8 @@ def _range(v) -> dict[str, str]:
         return {"min": "0"}
     if v.minimum == "flag":
         return {"min": "0", "max": "1"}
+    if v.minimum == "built":  # the value the FMU was built for, and no other
+        return {"min": repr(float(v.start)), "max": repr(float(v.start))}
     return {}
 
 

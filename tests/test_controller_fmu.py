@@ -78,6 +78,8 @@ def test_the_controller_fmu_validates(fmu_cache, fmi_version, sets):
     assert [v.name for v in md.modelVariables if v.causality == "output"] == list(OUTPUT_NAMES)
     assert {"uses_fnn", "uses_integral", "per_set_widths", "k_p", "learning_rate", "error_range"} <= set(names)
     assert f"fnn.consequent[{sets[0]},{sets[1]}]" in names
+    shape = names["n_error_sets"]  # every setting a parameter: the shape too, fixed at build
+    assert shape.causality == "parameter" and float(shape.start) == float(shape.min) == float(shape.max) == sets[0]
     for output in md.outputs:  # held samples: no output depends on an input at the same instant
         assert output.dependencies == []
 
@@ -148,10 +150,11 @@ def test_the_fmu_checks_its_parameters_and_interface(controller_fmu):
     fresh.instantiate(callbacks=callbacks)
     fresh.setupExperiment(startTime=0.0)
     fresh.enterInitializationMode()
-    for name, bad in (("uses_fnn", 0.5), ("k_p", 0.0), ("k_d", -1.0), ("k_p", float("nan"))):
+    for name, bad in (("uses_fnn", 0.5), ("k_p", 0.0), ("k_d", -1.0), ("k_p", float("nan")), ("n_error_sets", 4.0)):
         with pytest.raises(FMICallException):
             fresh.setReal([driven.vr[name]], [bad])
-    assert "0 or 1" in messages[0] and "> 0" in messages[1]
+    assert "0 or 1" in messages[0] and "> 0" in messages[1] and "the value this FMU was built for" in messages[-1]
+    fresh.setReal([driven.vr["n_error_sets"]], [3.0])  # its own shape: accepted
     fresh.exitInitializationMode()  # the refused values changed nothing
     assert fresh.getReal([driven.vr["uses_fnn"], driven.vr["k_p"]]) == [1.0, 1.0]
     from fmpy.fmi2 import FMU2Model

@@ -435,6 +435,11 @@ static int core_set_real(Instance *inst, const char *function, const unsigned in
                                                              : ">= 0");
             return ST_ERROR;
         }
+        if (VAR_MINIMUM[vr[i]] == MINIMUM_BUILT && value[i] != START_P[VAR_INDEX[vr[i]]]) {
+            LOG_ERROR(inst, "%s: variable '%s': %g is out of range; allowed: %g, the value this FMU was built for",
+                      function, name, value[i], START_P[VAR_INDEX[vr[i]]]);
+            return ST_ERROR;
+        }
     }
     for (i = 0; i < nvr; i++) {
         const int index = VAR_INDEX[vr[i]];
