@@ -205,10 +205,14 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
     out = tmp_path / "out"
     args = {"sweep": ["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--workers", "2", "--chunk", "2"],
             "study noise": ["study", "noise", "--seeds", "32", "--workers", "2", "--out", str(out)],
-            "reproduce": ["reproduce", "--out", str(out)]}[command]
+            "reproduce": ["reproduce", "--out", str(out), "--noise-study"]}[command]  # a minute: still running
+    busy = {"sweep": lambda: len(list((out / "cases").glob("*.json"))) >= 1,  # the workers are up and busy
+            "study noise": lambda: False, "reproduce": lambda: (out / "nominal_pd.json").exists()}[command]
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *args, "--fmu", str(fmu_path)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(4.0)  # the workers are up and busy
+    started = time.monotonic()
+    while time.monotonic() - started < (60 if command != "study noise" else 4) and not busy():
+        time.sleep(0.1)
     assert proc.poll() is None, proc.communicate()[1]
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
