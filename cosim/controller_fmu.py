@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import collections
 import ctypes
-import shutil
 from pathlib import Path
 
 from controller import ControllerConfig, StepResult
 
 from .compiled_controller import Theorem1Check
-from .errors import FMIStatusError, FMUError
-from .plant_fmu import check_fmu, check_variables, logging_callbacks
+from .errors import FMUError
+from .plant_fmu import FMUInstance, check_fmu, check_variables, logging_callbacks
 
 __all__ = ["ControllerFMU", "check_controller_description"]
 
@@ -40,7 +39,7 @@ def check_controller_description(md, path: Path, config: ControllerConfig) -> No
         raise FMUError(f"{path}: has no Co-Simulation interface")
 
 
-class ControllerFMU(Theorem1Check):
+class ControllerFMU(FMUInstance, Theorem1Check):
     """`step(reference, measurement, dt)` -> StepResult, as `controller.Controller`, through the controller FMU."""
 
     fnn = None  # its parameters live in the FMU (as the variables fnn.*)
@@ -52,8 +51,6 @@ class ControllerFMU(Theorem1Check):
 
         self.path, self.config = Path(path), config
         self.messages = collections.deque(maxlen=20)
-        self._initialized = False
-        self.fmu = None
         md, self._unzipdir = check_fmu(self.path, check=lambda md, p: check_controller_description(md, p, config))
         self.guid = md.guid
         vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -80,18 +77,6 @@ class ControllerFMU(Theorem1Check):
         self._in, self._out, self._one = (ctypes.c_double * 2)(), (ctypes.c_double * 5)(), (ctypes.c_double * 1)()
         self._parameters = {vr[name]: value for name, value in parameter_values(config).items()}
         self.reset()
-
-    def _check(self, name: str, status: int) -> None:
-        if status != 0:
-            raise FMIStatusError(name, status, self.time, self.messages[-1] if self.messages else "")
-
-    def _fmpy(self, name: str, call, *args):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return call(*args)
-        except FMICallException as exc:
-            raise FMIStatusError(name, exc.status, self.time, self.messages[-1] if self.messages else "") from None
 
     def reset(self) -> None:
         """A fresh controller: the FMU reset (if it ran), its parameters set, initialized at t = 0."""
@@ -124,25 +109,3 @@ class ControllerFMU(Theorem1Check):
     def max_abs_tau_rate(self) -> float:
         self._check("fmi2GetReal", self._get_real(self._c, self._vr_rate, 1, self._one))
         return self._one[0]
-
-    def close(self) -> None:
-        if self.fmu is not None:
-            try:
-                if self._initialized:
-                    self.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
-            self.fmu = None
-        if getattr(self, "_unzipdir", None):
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
-            self._unzipdir = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -228,7 +228,57 @@ def logging_callbacks(messages):
     return callbacks
 
 
-class PlantFMU:
+class FMUInstance:
+    """What an FMU instance of ours shares (the plant's, the controller's): its log kept in `messages`, every
+    status other than fmi2OK raised as `FMIStatusError` with the time and the FMU's last message, and a close
+    that terminates (only after initialization), frees, and removes the folder it unpacked."""
+
+    fmu = None
+    time = 0.0
+    _initialized = False
+    _unzipdir = None
+    _owns_unzipdir = True
+
+    def _last_message(self) -> str:
+        return self.messages[-1] if self.messages else ""
+
+    def _check(self, name: str, status: int) -> None:
+        if status != 0:
+            raise FMIStatusError(name, status, self.time, self._last_message())
+
+    def _fmpy(self, name: str, call, *args):
+        """A setup call through FMPy, its exception turned into ours (FMPy ignores fmi2Warning)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return call(*args)
+        except FMICallException as exc:
+            raise FMIStatusError(name, exc.status, self.time, self._last_message()) from None
+
+    def close(self) -> None:
+        if self.fmu is not None:
+            if self._initialized:  # fmi2Terminate is not allowed before initialization
+                try:
+                    self.fmu.terminate()
+                except Exception:
+                    pass  # terminating after a failed call may itself fail; freeing still must happen
+            try:
+                self.fmu.freeInstance()
+            except Exception:
+                pass
+            self.fmu = None
+        if self._unzipdir and self._owns_unzipdir:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+        self._unzipdir = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class PlantFMU(FMUInstance):
     """One instance of the plant FMU in Model Exchange ("me") or Co-Simulation ("cs").
 
     Every FMI call is checked: any status other than fmi2OK raises `FMIStatusError`
@@ -334,21 +384,6 @@ class PlantFMU:
             self._null_fd = os.open(os.devnull, os.O_WRONLY)
         return self._null_fd
 
-    def _last_message(self) -> str:
-        return self.messages[-1] if self.messages else ""
-
-    def _check(self, name: str, status: int) -> None:
-        if status != 0:
-            raise FMIStatusError(name, status, self.time, self._last_message())
-
-    def _fmpy(self, name: str, call, *args):
-        """A setup call through FMPy, its exception turned into ours (FMPy ignores fmi2Warning)."""
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return call(*args)
-        except FMICallException as exc:
-            raise FMIStatusError(name, exc.status, self.time, self._last_message()) from None
 
     def initialize(self, values: dict[str, float], start_time: float = 0.0) -> None:
         """Set parameters and initial states, then initialize (ME ends in continuous-time mode)."""
@@ -514,27 +549,7 @@ class PlantFMU:
         self._check("fmi2GetDerivatives", f["fmi2GetDerivatives"](c, k, n))
 
     def close(self) -> None:
-        fmu = getattr(self, "fmu", None)
-        if fmu is not None:
-            if getattr(self, "_initialized", False):  # fmi2Terminate is not allowed before initialization
-                try:
-                    fmu.terminate()
-                except Exception:
-                    pass  # terminating after a failed call may itself fail; freeing still must happen
-            try:
-                fmu.freeInstance()
-            except Exception:
-                pass
-            self.fmu = None
+        super().close()
         if getattr(self, "_null_fd", None) is not None:
             os.close(self._null_fd)
             self._null_fd = None
-        if getattr(self, "_unzipdir", None) and getattr(self, "_owns_unzipdir", True):
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
-        self._unzipdir = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
