@@ -76,53 +76,6 @@ int main(int argc, char **argv) {
                                           (fmi2ValueReference)find("omega_measured")};
     fmi2Component me = fmi2Instantiate("me", fmi2ModelExchange, guid, "", &callbacks, fmi2False, fmi2False);
     printf("model exchange refused %d\n", me == NULL);
-    fmi2Component cs = fmi2Instantiate("cs", fmi2CoSimulation, guid, "", &callbacks, fmi2False, fmi2False);
-    if (!cs) {
-        printf("call failed: fmi2Instantiate(CoSimulation)\n");
-        return 1;
-    }
-    CHECK(fmi2SetupExperiment(cs, fmi2False, 0.0, 0.0, fmi2True, 3.0));
-    CHECK(fmi2EnterInitializationMode(cs));
-    CHECK(fmi2ExitInitializationMode(cs));
-    const double h = 1e-3;
-    fmi2FMUstate saved = NULL, restored = NULL;
-    double y[NY], at_save[NY];
-    for (int k = 0; k < 3000; k++) {
-        double u[2];
-        controller_inputs(k, u);
-        CHECK(fmi2SetReal(cs, inputs, 2, u));
-        CHECK(fmi2DoStep(cs, k * h, h, fmi2True));
-        if (k == 999) {
-            CHECK(fmi2GetFMUstate(cs, &saved));
-            CHECK(fmi2GetReal(cs, outputs, NY, at_save));
-        }
-        if (k % 100 == 99) {
-            CHECK(fmi2GetReal(cs, outputs, NY, y));
-            printf("cs step %d", k + 1);
-            print_values(" outputs", y, NY);
-        }
-    }
-    size_t size = 0;
-    CHECK(fmi2SerializedFMUstateSize(cs, saved, &size));
-    char *bytes = (char *)malloc(size);
-    CHECK(fmi2SerializeFMUstate(cs, saved, bytes, size));
-    CHECK(fmi2SetFMUstate(cs, saved));
-    CHECK(fmi2GetReal(cs, outputs, NY, y));
-    printf("state restored identical %d\n", memcmp(y, at_save, sizeof y) == 0);
-    CHECK(fmi2DeSerializeFMUstate(cs, bytes, size, &restored));
-    CHECK(fmi2SetFMUstate(cs, restored));
-    double u[2];
-    controller_inputs(1000, u);
-    CHECK(fmi2SetReal(cs, inputs, 2, u));
-    CHECK(fmi2DoStep(cs, 1.0, h, fmi2True)); /* from the state of 1 s again: step 1001 once more */
-    CHECK(fmi2GetReal(cs, outputs, NY, y));
-    print_values("state deserialized step 1001 outputs", y, NY);
-    printf("state serialized size %lu\n", (unsigned long)size);
-    free(bytes);
-    CHECK(fmi2FreeFMUstate(cs, &saved));
-    CHECK(fmi2FreeFMUstate(cs, &restored));
-    CHECK(fmi2Terminate(cs));
-    fmi2FreeInstance(cs);
 #else
     fmi2ValueReference states[NX], derivatives[NX], outputs[NY], known[NX + NU];
     refs_of_kind(KIND_STATE, states);
@@ -186,7 +139,9 @@ int main(int argc, char **argv) {
     CHECK(fmi2Terminate(me));
     fmi2FreeInstance(me);
 
-    /* Co-Simulation: 3 s at 1 ms under a fixed torque sequence; zeta 0.2 -> 0.8 at 1.5 s. */
+#endif
+    /* Co-Simulation: 3 s at 1 ms; the plant under a fixed torque sequence with zeta 0.2 -> 0.8 at 1.5 s,
+     * the controller under fixed reference and measurement sequences. */
     fmi2Component cs = fmi2Instantiate("cs", fmi2CoSimulation, guid, "", &callbacks, fmi2False, fmi2False);
     if (!cs) {
         printf("call failed: fmi2Instantiate(CoSimulation)\n");
@@ -196,6 +151,44 @@ int main(int argc, char **argv) {
     CHECK(fmi2EnterInitializationMode(cs));
     CHECK(fmi2ExitInitializationMode(cs));
     const double h = 1e-3;
+#ifdef MODEL_DISCRETE
+    fmi2FMUstate saved = NULL, restored = NULL;
+    double y[NY], at_save[NY];
+    for (int k = 0; k < 3000; k++) {
+        double u[2];
+        controller_inputs(k, u);
+        CHECK(fmi2SetReal(cs, inputs, 2, u));
+        CHECK(fmi2DoStep(cs, k * h, h, fmi2True));
+        if (k == 999) {
+            CHECK(fmi2GetFMUstate(cs, &saved));
+            CHECK(fmi2GetReal(cs, outputs, NY, at_save));
+        }
+        if (k % 100 == 99) {
+            CHECK(fmi2GetReal(cs, outputs, NY, y));
+            printf("cs step %d", k + 1);
+            print_values(" outputs", y, NY);
+        }
+    }
+    size_t size = 0;
+    CHECK(fmi2SerializedFMUstateSize(cs, saved, &size));
+    char *bytes = (char *)malloc(size);
+    CHECK(fmi2SerializeFMUstate(cs, saved, bytes, size));
+    CHECK(fmi2SetFMUstate(cs, saved));
+    CHECK(fmi2GetReal(cs, outputs, NY, y));
+    printf("state restored identical %d\n", memcmp(y, at_save, sizeof y) == 0);
+    CHECK(fmi2DeSerializeFMUstate(cs, bytes, size, &restored));
+    CHECK(fmi2SetFMUstate(cs, restored));
+    double u[2];
+    controller_inputs(1000, u);
+    CHECK(fmi2SetReal(cs, inputs, 2, u));
+    CHECK(fmi2DoStep(cs, 1.0, h, fmi2True)); /* from the state of 1 s again: step 1001 once more */
+    CHECK(fmi2GetReal(cs, outputs, NY, y));
+    print_values("state deserialized step 1001 outputs", y, NY);
+    printf("state serialized size %lu\n", (unsigned long)size);
+    free(bytes);
+    CHECK(fmi2FreeFMUstate(cs, &saved));
+    CHECK(fmi2FreeFMUstate(cs, &restored));
+#else
     for (int k = 0; k < 3000; k++) {
         double u = 0.5 * sin(0.01 * k) + (k >= 500 ? 0.2 : 0.0) - (k >= 2200 ? 0.6 : 0.0);
         if (k == 1500) {
@@ -213,9 +206,9 @@ int main(int argc, char **argv) {
             print_values("cs states", x, NX);
         }
     }
+#endif
     CHECK(fmi2Terminate(cs));
     fmi2FreeInstance(cs);
-#endif
     printf("done\n");
     return 0;
 }

@@ -60,55 +60,6 @@ int main(int argc, char **argv) {
                                           (fmi3ValueReference)find("omega_measured")};
     fmi3Instance me = fmi3InstantiateModelExchange("me", token, NULL, fmi3False, fmi3False, NULL, logger);
     printf("model exchange refused %d\n", me == NULL);
-    fmi3Instance cs = fmi3InstantiateCoSimulation("cs", token, NULL, fmi3False, fmi3False, fmi3False, fmi3False, NULL,
-                                                  0, NULL, logger, NULL);
-    if (!cs) {
-        printf("call failed: fmi3InstantiateCoSimulation\n");
-        return 1;
-    }
-    CHECK(fmi3EnterInitializationMode(cs, fmi3False, 0.0, 0.0, fmi3True, 3.0));
-    CHECK(fmi3ExitInitializationMode(cs));
-    const double h = 1e-3;
-    fmi3FMUState saved = NULL, restored = NULL;
-    double y[NY], at_save[NY];
-    fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
-    fmi3Float64 last = 0.0;
-    for (int k = 0; k < 3000; k++) {
-        double u[2];
-        controller_inputs(k, u);
-        CHECK(fmi3SetFloat64(cs, inputs, 2, u, 2));
-        CHECK(fmi3DoStep(cs, k * h, h, fmi3True, &event, &stop, &early, &last));
-        if (k == 999) {
-            CHECK(fmi3GetFMUState(cs, &saved));
-            CHECK(fmi3GetFloat64(cs, outputs, NY, at_save, NY));
-        }
-        if (k % 100 == 99) {
-            CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
-            printf("cs step %d", k + 1);
-            print_values(" outputs", y, NY);
-        }
-    }
-    size_t size = 0;
-    CHECK(fmi3SerializedFMUStateSize(cs, saved, &size));
-    fmi3Byte *bytes = (fmi3Byte *)malloc(size);
-    CHECK(fmi3SerializeFMUState(cs, saved, bytes, size));
-    CHECK(fmi3SetFMUState(cs, saved));
-    CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
-    printf("state restored identical %d\n", memcmp(y, at_save, sizeof y) == 0);
-    CHECK(fmi3DeserializeFMUState(cs, bytes, size, &restored));
-    CHECK(fmi3SetFMUState(cs, restored));
-    double u[2];
-    controller_inputs(1000, u);
-    CHECK(fmi3SetFloat64(cs, inputs, 2, u, 2));
-    CHECK(fmi3DoStep(cs, 1.0, h, fmi3True, &event, &stop, &early, &last)); /* from the state of 1 s again */
-    CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
-    print_values("state deserialized step 1001 outputs", y, NY);
-    printf("state serialized size %lu\n", (unsigned long)size);
-    free(bytes);
-    CHECK(fmi3FreeFMUState(cs, &saved));
-    CHECK(fmi3FreeFMUState(cs, &restored));
-    CHECK(fmi3Terminate(cs));
-    fmi3FreeInstance(cs);
 #else
     fmi3ValueReference states[NX], derivatives[NX], outputs[NY], known[NX + NU];
     refs_of_kind(KIND_STATE, states);
@@ -175,7 +126,9 @@ int main(int argc, char **argv) {
     CHECK(fmi3Terminate(me));
     fmi3FreeInstance(me);
 
-    /* Co-Simulation: 3 s at 1 ms under a fixed torque sequence; zeta 0.2 -> 0.8 at 1.5 s. */
+#endif
+    /* Co-Simulation: 3 s at 1 ms; the plant under a fixed torque sequence with zeta 0.2 -> 0.8 at 1.5 s,
+     * the controller under fixed reference and measurement sequences. */
     fmi3Instance cs = fmi3InstantiateCoSimulation("cs", token, NULL, fmi3False, fmi3False, fmi3False, fmi3False, NULL,
                                                   0, NULL, logger, NULL);
     if (!cs) {
@@ -185,6 +138,46 @@ int main(int argc, char **argv) {
     CHECK(fmi3EnterInitializationMode(cs, fmi3False, 0.0, 0.0, fmi3True, 3.0));
     CHECK(fmi3ExitInitializationMode(cs));
     const double h = 1e-3;
+#ifdef MODEL_DISCRETE
+    fmi3FMUState saved = NULL, restored = NULL;
+    double y[NY], at_save[NY];
+    fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
+    fmi3Float64 last = 0.0;
+    for (int k = 0; k < 3000; k++) {
+        double u[2];
+        controller_inputs(k, u);
+        CHECK(fmi3SetFloat64(cs, inputs, 2, u, 2));
+        CHECK(fmi3DoStep(cs, k * h, h, fmi3True, &event, &stop, &early, &last));
+        if (k == 999) {
+            CHECK(fmi3GetFMUState(cs, &saved));
+            CHECK(fmi3GetFloat64(cs, outputs, NY, at_save, NY));
+        }
+        if (k % 100 == 99) {
+            CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+            printf("cs step %d", k + 1);
+            print_values(" outputs", y, NY);
+        }
+    }
+    size_t size = 0;
+    CHECK(fmi3SerializedFMUStateSize(cs, saved, &size));
+    fmi3Byte *bytes = (fmi3Byte *)malloc(size);
+    CHECK(fmi3SerializeFMUState(cs, saved, bytes, size));
+    CHECK(fmi3SetFMUState(cs, saved));
+    CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+    printf("state restored identical %d\n", memcmp(y, at_save, sizeof y) == 0);
+    CHECK(fmi3DeserializeFMUState(cs, bytes, size, &restored));
+    CHECK(fmi3SetFMUState(cs, restored));
+    double u[2];
+    controller_inputs(1000, u);
+    CHECK(fmi3SetFloat64(cs, inputs, 2, u, 2));
+    CHECK(fmi3DoStep(cs, 1.0, h, fmi3True, &event, &stop, &early, &last)); /* from the state of 1 s again */
+    CHECK(fmi3GetFloat64(cs, outputs, NY, y, NY));
+    print_values("state deserialized step 1001 outputs", y, NY);
+    printf("state serialized size %lu\n", (unsigned long)size);
+    free(bytes);
+    CHECK(fmi3FreeFMUState(cs, &saved));
+    CHECK(fmi3FreeFMUState(cs, &restored));
+#else
     for (int k = 0; k < 3000; k++) {
         double u = 0.5 * sin(0.01 * k) + (k >= 500 ? 0.2 : 0.0) - (k >= 2200 ? 0.6 : 0.0);
         fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
@@ -204,9 +197,9 @@ int main(int argc, char **argv) {
             print_values("cs states", x, NX);
         }
     }
+#endif
     CHECK(fmi3Terminate(cs));
     fmi3FreeInstance(cs);
-#endif
     printf("done\n");
     return 0;
 }
