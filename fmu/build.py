@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from .cache import cache_directory, compiler as _compiler, compiler_identity as _compiler_identity, intact as _intact
+from .cache import seal as _seal
 from .errors import BuildError
 from .models import PLANT, Model
 
@@ -15,7 +17,9 @@ __all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "PLATFORMS"
            "compile_with_zig", "fmu_key", "parse_platforms"]
 
 FMU_FILENAME = PLANT.fmu_filename
-CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden")
+# -ffp-contract=off as in every build here: a compiler that fuses a*b + c (gcc on aarch64, clang with FMA)
+# would otherwise compute other doubles than the master's Python RK4 and the cross builds.
+CFLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden", "-ffp-contract=off")
 SANITIZE_FLAGS = ("-O1", "-g", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-fvisibility=hidden",
                   "-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-fno-omit-frame-pointer")
 # Platform -> (zig target, library suffix). linux64 is built by the system compiler. The names are FMI 2.0's
@@ -124,18 +128,6 @@ def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2], model: Mo
     return _Inputs(tuple(sources), wrapper, headers, _casadi_version(), flags)
 
 
-def _compiler_identity() -> str:
-    """The compiler's resolved path and its first `--version` line: another compiler, another key."""
-    import subprocess
-
-    compiler = os.path.realpath(_compiler())
-    try:
-        done = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=30)
-        version = (done.stdout or done.stderr).splitlines()[0] if (done.stdout or done.stderr) else ""
-    except (OSError, subprocess.TimeoutExpired):
-        version = "(no --version)"
-    return f"{compiler}\0{version}"
-
 
 def _content_key(flags: tuple[str, ...], standard: Standard, model: Model = PLANT) -> str:
     """SHA-256 over the model's name, the sources' contents, the FMI headers, CasADi's version, the compiler
@@ -190,27 +182,12 @@ def fmu_key(sanitize: bool = False, fmi_version: int = 2, model: Model = PLANT) 
     return key
 
 
-def cache_directory() -> Path:
-    """$SPHEREBOT_CACHE_DIR, else $XDG_CACHE_HOME/spherebot, else ~/.cache/spherebot."""
-    if os.environ.get("SPHEREBOT_CACHE_DIR"):
-        return Path(os.environ["SPHEREBOT_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "spherebot"
-
 
 def _guid(key: str) -> str:
     import uuid
 
     return "{" + str(uuid.UUID(key[:32])) + "}"
 
-
-def _compiler() -> str:
-    import shutil
-
-    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not compiler:
-        raise BuildError("no C compiler found: install gcc (e.g. 'apt-get install gcc') or set CC")
-    return compiler
 
 
 def _write_sources(src: Path, guid: str, standard: Standard, model: Model = PLANT) -> list[str]:
@@ -331,31 +308,6 @@ def verified_fmus() -> frozenset[str]:
     return frozenset(_VERIFIED)
 
 
-def _seal_path(fmu: Path) -> Path:
-    return fmu.with_name(fmu.name + ".sha256")
-
-
-def _file_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _seal(fmu: Path) -> None:
-    """Record the freshly built FMU's SHA-256 beside it (atomically)."""
-    partial = _seal_path(fmu).with_name(_seal_path(fmu).name + f".{os.getpid()}.partial")
-    partial.write_text(_file_digest(fmu) + "\n")
-    os.replace(partial, _seal_path(fmu))
-
-
-def _intact(fmu: Path) -> bool:
-    """The cached FMU exists and still has the hash recorded when it was built (about 1 ms)."""
-    try:
-        return fmu.is_file() and _seal_path(fmu).read_text().strip() == _file_digest(fmu)
-    except OSError:
-        return False
 
 
 def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = False, rebuild: bool = False,

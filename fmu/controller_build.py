@@ -2,59 +2,49 @@
 
 `controller_library(n_a, n_b)` returns the path of a shared library exporting `controller_step`
 with CasADi's calling convention (see `controller.symbolic.step_function`). It is keyed by the
-symbolic definition's sources, CasADi's version, the compiler and the flags, like the plant FMU.
+symbolic definition's sources, CasADi's version, the compiler and the flags (`fmu.cache`).
+`controller_source(n_a, n_b)` is that C, for other libraries that compile the step into themselves
+(the batch's closed loop).
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
 from importlib import resources
 from pathlib import Path
 
-from .build import _casadi_version, _compiler, _compiler_identity, cache_directory
-from .errors import BuildError
+from .build import _casadi_version
+from .cache import shared_library
 
-__all__ = ["CONTROLLER_CFLAGS", "controller_library"]
+__all__ = ["CONTROLLER_CFLAGS", "controller_key_parts", "controller_library", "controller_source"]
 
 # -ffp-contract=off: no fused multiply-adds, so the compiled step computes the Python controller's doubles.
 CONTROLLER_CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
 _SOURCES = ("symbolic.py", "fnn.py", "config.py")
 
 
-def _key(n_a: int, n_b: int) -> str:
-    h = hashlib.sha256()
-    for name in _SOURCES:
-        h.update(name.encode() + b"\0" + resources.files("controller").joinpath(name).read_bytes())
-    h.update(f"{n_a}x{n_b}\0{_casadi_version()}\0{' '.join(CONTROLLER_CFLAGS)}\0{_compiler_identity()}".encode())
-    return h.hexdigest()
+def controller_key_parts(n_a: int, n_b: int) -> list[bytes | str]:
+    """What the generated step depends on: the controller's sources, CasADi's version, the shape."""
+    parts: list[bytes | str] = [resources.files("controller").joinpath(name).read_bytes() for name in _SOURCES]
+    return parts + [_casadi_version(), f"{n_a}x{n_b}"]
 
 
-def controller_library(n_a: int = 3, n_b: int = 3) -> Path:
-    """A current compiled controller step for I = n_a, J = n_b membership functions (built if needed)."""
-    import subprocess
-    import tempfile
-
-    library = cache_directory() / f"controller_step-{n_a}x{n_b}-{_key(n_a, n_b)[:20]}.so"
-    if library.is_file():
-        return library
+def controller_source(n_a: int = 3, n_b: int = 3) -> str:
+    """The C of `controller.symbolic.step_function(n_a, n_b)`, as CasADi generates it (no header)."""
     import casadi as ca
 
     from controller.symbolic import step_function
 
-    library.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="spherebot-controller-") as tmp:
-        generator = ca.CodeGenerator("controller_step.c", {"with_header": False})
-        generator.add(step_function(n_a, n_b))
-        source = Path(tmp) / "controller_step.c"
-        source.write_text(generator.dump())
-        built = Path(tmp) / library.name
-        cmd = [_compiler(), *CONTROLLER_CFLAGS, "-o", str(built), str(source), "-lm"]
-        done = subprocess.run(cmd, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise BuildError(f"compiling the controller step failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
-        fd, staged = tempfile.mkstemp(prefix=library.name + ".", suffix=".partial", dir=library.parent)
-        os.close(fd)
-        Path(staged).write_bytes(built.read_bytes())
-        os.replace(staged, library)
-    return library
+    generator = ca.CodeGenerator("controller_step.c", {"with_header": False})
+    generator.add(step_function(n_a, n_b))
+    return generator.dump()
+
+
+def controller_library(n_a: int = 3, n_b: int = 3) -> Path:
+    """A current compiled controller step for I = n_a, J = n_b membership functions (built if needed)."""
+
+    def write(folder: Path) -> Path:
+        source = folder / "controller_step.c"
+        source.write_text(controller_source(n_a, n_b))
+        return source
+
+    return shared_library(f"controller_step-{n_a}x{n_b}", controller_key_parts(n_a, n_b), write, CONTROLLER_CFLAGS)

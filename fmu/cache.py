@@ -1,0 +1,165 @@
+"""The one build cache: shared libraries compiled from C, keyed by what they are built from, verified on load.
+
+    library = shared_library("controller_step-3x3", key_parts, write_sources, flags)
+
+The key is a SHA-256 over the entry's name, its key parts (the sources it is generated from,
+versions), the compiler flags and the compiler's identity (resolved path and `--version`), so
+another `CC`, other flags or another source is another entry. An entry is installed atomically
+(built in a private folder, copied beside its final name, renamed over it) with a seal, its
+SHA-256, written beside it; an entry whose bytes no longer match its seal (truncated, damaged,
+replaced) is built again, never loaded: loading a damaged library can kill the process with
+SIGBUS. The FMUs (fmu/build.py), the compiled controller and the batch's closed loop are its
+clients.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Iterable
+
+from .errors import BuildError
+
+__all__ = ["cache_directory", "compiler", "compiler_identity", "file_digest", "install", "intact", "seal",
+           "shared_library", "usable_cache_directory"]
+
+
+def cache_directory() -> Path:
+    """$SPHEREBOT_CACHE_DIR, else $XDG_CACHE_HOME/spherebot, else ~/.cache/spherebot."""
+    if os.environ.get("SPHEREBOT_CACHE_DIR"):
+        return Path(os.environ["SPHEREBOT_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "spherebot"
+
+
+def usable_cache_directory() -> Path:
+    """The cache folder, made if needed; a BuildError in one line if it cannot be (a file there, no permission)."""
+    folder = cache_directory()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise BuildError(f"the build cache {folder} is not a folder (a file is there); remove it or set "
+                         "SPHEREBOT_CACHE_DIR to a folder") from None
+    except OSError as exc:
+        raise BuildError(f"the build cache {folder} cannot be made ({exc.strerror}); set SPHEREBOT_CACHE_DIR "
+                         "to a writable folder") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise BuildError(f"the build cache {folder} is not writable; set SPHEREBOT_CACHE_DIR to a writable folder")
+    return folder
+
+
+def compiler() -> str:
+    """$CC, else cc, else gcc."""
+    found = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not found:
+        raise BuildError("no C compiler found: install gcc (e.g. 'apt-get install gcc') or set CC")
+    return found
+
+
+@lru_cache(maxsize=8)
+def _identity(resolved: str) -> str:
+    try:
+        done = subprocess.run([resolved, "--version"], capture_output=True, text=True, timeout=30)
+        text = done.stdout or done.stderr
+        version = text.splitlines()[0] if text else ""
+    except (OSError, subprocess.TimeoutExpired):
+        version = "(no --version)"
+    return f"{resolved}\0{version}"
+
+
+def compiler_identity() -> str:
+    """The compiler's resolved path and its first `--version` line: another compiler, another key."""
+    return _identity(os.path.realpath(compiler()))
+
+
+def file_digest(path) -> str:
+    """SHA-256 of a file's bytes, read in blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _seal_path(entry: Path) -> Path:
+    return entry.with_name(entry.name + ".sha256")
+
+
+def install(built: Path, target: Path) -> None:
+    """Copy `built` beside `target` under a name of its own, then rename it over `target`: a reader (another
+    process on the same cache) sees the old entry or the new one, never half of one."""
+    fd, staged = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+    os.close(fd)
+    try:
+        shutil.copyfile(built, staged)
+        os.chmod(staged, 0o644)
+        os.replace(staged, target)
+    except BaseException:
+        Path(staged).unlink(missing_ok=True)
+        raise
+
+
+def seal(entry: Path) -> None:
+    """Record the entry's SHA-256 beside it (atomically)."""
+    fd, staged = tempfile.mkstemp(prefix=f".{entry.name}.", suffix=".partial", dir=entry.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(file_digest(entry) + "\n")
+    os.replace(staged, _seal_path(entry))
+
+
+def intact(entry: Path) -> bool:
+    """The entry exists and still has the SHA-256 recorded when it was installed (about 1 ms)."""
+    try:
+        return entry.is_file() and _seal_path(entry).read_text().strip() == file_digest(entry)
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def entry_key(name: str, key_parts: Iterable[bytes | str], flags: tuple[str, ...]) -> str:
+    """SHA-256 over the name, every key part, the flags and the compiler's identity."""
+    h = hashlib.sha256(name.encode() + b"\0")
+    for part in key_parts:
+        data = part.encode() if isinstance(part, str) else part
+        h.update(hashlib.sha256(data).digest())
+    h.update(" ".join(flags).encode() + b"\0" + compiler_identity().encode())
+    return h.hexdigest()
+
+
+def shared_library(name: str, key_parts: Iterable[bytes | str], write_sources: Callable[[Path], Path],
+                   flags: tuple[str, ...], libraries: tuple[str, ...] = ("-lm",)) -> Path:
+    """The path of an intact cached shared library `name-<key>.so`, compiled if it is missing or damaged.
+
+    Parameters
+    ----------
+    name : str
+        The entry's name (the file's stem before the key).
+    key_parts : iterable of bytes or str
+        Everything the library is built from besides flags and compiler: source texts, versions, shapes.
+    write_sources : callable
+        ``write_sources(folder) -> path`` writes the C sources into a private folder and returns the one
+        file to compile; called only when the entry is built.
+    flags : tuple of str
+        The compiler's flags (``-shared -fPIC`` among them).
+    """
+    folder = usable_cache_directory()
+    library = folder / f"{name}-{entry_key(name, key_parts, flags)[:20]}.so"
+    if intact(library):
+        return library
+    with tempfile.TemporaryDirectory(prefix=f"spherebot-{name}-") as tmp:
+        source = write_sources(Path(tmp))
+        built = Path(tmp) / library.name
+        cmd = [compiler(), *flags, "-o", str(built), str(source), *libraries]
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise BuildError(f"compiling {name} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        try:
+            install(built, library)
+            seal(library)
+        except OSError as exc:
+            raise BuildError(f"cannot write {library} into the build cache ({exc.strerror})") from None
+    return library
