@@ -3,24 +3,21 @@
     from cosim.batch import run_batch
     results = run_batch([scenario_1, scenario_2, ...], "pid-fnn", fmu_path)
 
-N Co-Simulation instances of the FMU step together; the controllers are one
-`BatchController` vectorized over N; one compiled helper call per step sets every
-instance's torque, steps it and reads its omega. Each `RunResult` is what `run` gives for
-that scenario alone, up to the last bits (NumPy's exp may round differently from libm's;
-the closed loop can amplify that to about 1e-9 over a run: see the README).
+N Co-Simulation instances of the FMU step together in one compiled closed loop
+(c/batch_step.c, with the controller step generated from `controller.symbolic` compiled into
+it; built once into the build cache per network shape): one call advances every run by up to
+a hundred samples. Each `RunResult` is what `run(..., "cs")` gives for that scenario alone,
+bit for bit on any CPU: both compute with libm, in the same order (tests/test_batch.py).
+`controller.batch.BatchController`, the NumPy form, stays as a readable reference.
 
-Constraints: all scenarios share step and stop_time; damping changes fall on the sampling
-grid; Co-Simulation only.
+Constraints: all scenarios share step, stop_time and network shape; damping changes fall on
+the sampling grid; Co-Simulation only.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
 import shutil
-import subprocess
-import tempfile
 import time as _time
 from dataclasses import asdict
 from importlib import resources
@@ -28,54 +25,67 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.batch import BatchController
+from controller.symbolic import initial_state, settings_vector, state_layout
 
 from .errors import ConfigurationError, FMIStatusError
-from .master import (COLUMNS, OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, reference_samples,
+from .master import (OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, reference_samples,
                      result_columns, signal_power)
 from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_fmu
 from .scenario import Scenario
 
-__all__ = ["run_batch"]
+__all__ = ["BATCH_RUNS", "run_batch", "run_batches"]
 
+BATCH_RUNS = 64  # runs held at once by `run_batches`: about 1.7 MB of samples each for 15 s at 1 ms
 _STAGES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
+_NOISE_KIND = {"measurement": 1, "torque": 2}  # NOISE_* of c/batch_step.c
+_LOGS = ("omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta", "tau_applied")  # its LOG_* order
+_double_p = ctypes.POINTER(ctypes.c_double)
+_uint8_p = ctypes.POINTER(ctypes.c_uint8)
+_int_p = ctypes.POINTER(ctypes.c_int)
+_pointer = ctypes.POINTER(ctypes.c_void_p)
 
 
-def _helper():
-    """The compiled batch_step helper, built once into the FMU cache beside the FMUs."""
-    from fmu.build import cache_directory
-    from fmu.errors import BuildError
+def _ptr(array: np.ndarray):
+    """A C pointer into a C-contiguous float64 array that the loop reads or fills in place."""
+    assert array.dtype == np.float64 and array.flags.c_contiguous
+    return array.ctypes.data_as(_double_p)
 
-    source = resources.files("cosim").joinpath("c/batch_step.c").read_bytes()
-    key = hashlib.sha256(source).hexdigest()[:20]
-    library = cache_directory() / f"batch_step-{key}.so"
-    if not library.is_file():
-        library.parent.mkdir(parents=True, exist_ok=True)
-        compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-        if not compiler:
-            raise BuildError("no C compiler found for the batch helper: install gcc or set CC")
-        with tempfile.TemporaryDirectory() as tmp:
-            src = Path(tmp) / "batch_step.c"
-            src.write_bytes(source)
-            partial = Path(tmp) / "batch_step.so"
-            done = subprocess.run([compiler, "-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-o",
-                                   str(partial), str(src)], capture_output=True, text=True)
-            if done.returncode != 0:
-                raise BuildError(f"compiling the batch helper failed:\n{done.stderr.strip()}")
-            fd, staged = tempfile.mkstemp(prefix=library.name + ".", suffix=".partial", dir=library.parent)
-            os.close(fd)  # a name of its own: concurrent first runs on a fresh cache never share one
-            shutil.copyfile(partial, staged)
-            os.replace(staged, library)
-    lib = ctypes.CDLL(str(library))
-    f = lib.batch_exchange
-    f.restype = ctypes.c_int
-    pointers = ctypes.POINTER(ctypes.c_void_p)
-    f.argtypes = [ctypes.c_int, pointers, pointers, pointers, pointers, ctypes.c_uint, ctypes.POINTER(ctypes.c_uint),
-                  ctypes.c_size_t, ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_double,
-                  ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_uint8), ctypes.POINTER(ctypes.c_int),
-                  ctypes.POINTER(ctypes.c_int)]
-    return f
+
+class _Batch(ctypes.Structure):
+    """batch_t of c/batch_step.c, field for field."""
+
+    _fields_ = [("n", ctypes.c_int), ("n_steps", ctypes.c_int), ("nz", ctypes.c_int), ("np", ctypes.c_int),
+                ("omega_state", ctypes.c_int), ("h", ctypes.c_double), ("omega_bound", ctypes.c_double),
+                ("components", _pointer), ("set_real", _pointer), ("do_step", _pointer), ("get_real", _pointer),
+                ("vr_tau", ctypes.c_uint), ("vr_states", ctypes.POINTER(ctypes.c_uint)),
+                ("z", _double_p), ("p", _double_p), ("states", _double_p), ("zeta", _double_p),
+                ("noise_kind", _uint8_p), ("reference", _double_p), ("noise", _double_p),
+                ("logs", _double_p * len(_LOGS)), ("state_log", _double_p), ("active", _uint8_p),
+                ("last", _int_p), ("ended", _int_p), ("fmi_status", _int_p), ("fmi_stage", _int_p)]
+
+
+def closed_loop_library(n_a: int, n_b: int):
+    """The batch's closed loop for one network shape (c/batch_step.c with the generated controller step compiled
+    into it), from the build cache; its `batch_run` with ctypes types."""
+    from fmu.cache import shared_library
+    from fmu.controller_build import CONTROLLER_CFLAGS, controller_key_parts, controller_source
+
+    loop = resources.files("cosim").joinpath("c/batch_step.c").read_bytes()
+
+    def write(folder: Path) -> Path:
+        (folder / "controller_step.c").write_text(controller_source(n_a, n_b))
+        (folder / "batch_step.c").write_bytes(loop)
+        unity = folder / "closed_loop.c"
+        unity.write_text('#include "controller_step.c"\n#include "batch_step.c"\n')
+        return unity
+
+    path = shared_library(f"batch_closed_loop-{n_a}x{n_b}", [loop, *controller_key_parts(n_a, n_b)], write,
+                          CONTROLLER_CFLAGS)
+    function = ctypes.CDLL(str(path)).batch_run
+    function.restype = ctypes.c_int
+    function.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int, ctypes.c_int]
+    return function
 
 
 def _check_lockstep(scenarios):
@@ -109,123 +119,129 @@ def _signal_powers(scenarios, kind, fmu_path) -> list[float | None]:
 
 
 def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> list[RunResult]:
-    """Run every scenario with the same controller kind and settings, in lockstep (Co-Simulation)."""
+    """Run every scenario with the same controller kind and network shape, in lockstep (Co-Simulation).
+
+    Each result is what ``run(scenario, kind, fmu_path, "cs")`` gives, bit for bit: the loop is compiled
+    C (c/batch_step.c) that makes the single run's operations with the compiled controller step. A run
+    that diverges or whose FMI call fails ends alone (`diverged`, or `failed` with the call named);
+    the others go on.
+    """
     if not scenarios:
         return []
     _check_lockstep(scenarios)
     started = _time.perf_counter()
     n = len(scenarios)
     configs = [s.controller_config(kind) for s in scenarios]
-    controller = BatchController(configs)
+    shape = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
+    if len(shape) > 1:
+        raise ConfigurationError(f"a batch needs one network shape (n_error_sets x n_error_rate_sets) for all runs; "
+                                 f"these have {', '.join(f'{a}x{b}' for a, b in sorted(shape))}")
+    (n_a, n_b), = shape
     h, n_steps = scenarios[0].step, scenarios[0].steps
-    times = [k * h for k in range(n_steps + 1)]
-    time_column = np.array(times)
-    reference = np.empty((n_steps + 1, n))
+    stride = n_steps + 1
+    reference = np.empty((n, stride))
     for i, s in enumerate(scenarios):
-        reference[:, i] = reference_samples(s.reference, h, n_steps)
+        reference[i] = reference_samples(s.reference, h, n_steps)
     powers = _signal_powers(scenarios, kind, fmu_path)
     sigmas = [noise_std(s, powers[i]) for i, s in enumerate(scenarios)]
-    noise = np.zeros((n_steps + 1, n))  # on the measurement
-    torque_noise = np.zeros((n_steps + 1, n))  # on the applied torque
+    noise = np.zeros((n, stride))
+    noise_kind = np.zeros(n, dtype=np.uint8)
     for i, s in enumerate(scenarios):
         if sigmas[i]:
-            (noise if s.noise_where == "measurement" else torque_noise)[:, i] = noise_samples(s, sigmas[i])
-    any_torque_noise = bool(torque_noise.any())
+            noise[i] = noise_samples(s, sigmas[i])
+            noise_kind[i] = _NOISE_KIND[s.noise_where]
     zeta = np.array([s.initial_zeta() for s in scenarios])
     damping = {}  # step index -> [(run, zeta)]
     for i, s in enumerate(scenarios):
         for t, z in s.damping:
             damping.setdefault(int(round(t / h)), []).append((i, z))
+    z = np.array([initial_state(c) for c in configs])
+    p = np.array([settings_vector(c) for c in configs])
+    logs = np.empty((len(_LOGS), n, stride))
+    state_log = np.empty((n, stride, len(STATE_COLUMNS)))
+    active = np.ones(n, dtype=np.uint8)
+    last = np.full(n, -1, dtype=np.intc)
+    ended, fmi_status, fmi_stage = (np.zeros(n, dtype=np.intc) for _ in range(3))
+    closed_loop = closed_loop_library(n_a, n_b)
 
     plants = []
     unpacked = check_fmu(fmu_path, "cs")  # read, checked and unpacked once; every instance loads the same library
     try:
         for s in scenarios:
-            plant = PlantFMU(fmu_path, "cs", unpacked=unpacked)
+            plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=plants[0] if plants else None)
             plants.append(plant)
             plant.initialize({**s.plant, **s.initial})
-        exchange = _helper()
+        states = np.array([p.states() for p in plants])  # (n, 4), updated in place by the loop
         fmu0 = plants[0]
-        components = (ctypes.c_void_p * n)(*[p.fmu.component for p in plants])
-        pointers = [(ctypes.c_void_p * n)(*[ctypes.cast(getattr(p.fmu.dll, name), ctypes.c_void_p).value
-                                            for p in plants]) for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
-        vr_tau = fmu0.vr["tau"]
-        vr_states = (ctypes.c_uint * len(STATE_COLUMNS))(*[fmu0.vr[name] for name in STATE_COLUMNS])
-        tau_in = np.zeros(n)
-        states = np.array([p.states() for p in plants])  # (n, 4), updated in place by the helper
-        omega = states[:, OMEGA_STATE]  # a view: theta_dot is the output omega
-        status, stage = ctypes.c_int(), ctypes.c_int()
-        columns = {name: np.empty((n_steps + 1, n)) for name in COLUMNS[1:] + ("tau_applied",)}
-        state_log = np.empty((n_steps + 1, n, len(STATE_COLUMNS)))
-        columns["reference"] = reference
-        c_omega, c_measured, c_error, c_tau, c_tau_c, c_tau_n, c_zeta = (
-            columns[name] for name in ("omega", "omega_measured", "error", "tau", "tau_c", "tau_n", "zeta"))
-        alive = np.ones(n, dtype=bool)
-        active = np.ones(n, dtype=np.uint8)
-        diverged_at = [None] * n
+
+        def functions(name):
+            return (ctypes.c_void_p * n)(*[ctypes.cast(getattr(p.fmu.dll, name), ctypes.c_void_p).value
+                                           for p in plants])
+
+        keep = {"components": (ctypes.c_void_p * n)(*[p.fmu.component for p in plants]),
+                "vr_states": (ctypes.c_uint * len(STATE_COLUMNS))(*[fmu0.vr[name] for name in STATE_COLUMNS])}
+        batch = _Batch(n=n, n_steps=n_steps, nz=z.shape[1], np=p.shape[1], omega_state=OMEGA_STATE, h=h,
+                       omega_bound=OMEGA_BOUND, components=keep["components"], set_real=functions("fmi2SetReal"),
+                       do_step=functions("fmi2DoStep"), get_real=functions("fmi2GetReal"), vr_tau=fmu0.vr["tau"],
+                       vr_states=keep["vr_states"], z=_ptr(z), p=_ptr(p), states=_ptr(states), zeta=_ptr(zeta),
+                       noise_kind=noise_kind.ctypes.data_as(_uint8_p), reference=_ptr(reference), noise=_ptr(noise),
+                       logs=(_double_p * len(_LOGS))(*[_ptr(logs[j]) for j in range(len(_LOGS))]),
+                       state_log=_ptr(state_log), active=active.ctypes.data_as(_uint8_p),
+                       last=last.ctypes.data_as(_int_p), ended=ended.ctypes.data_as(_int_p),
+                       fmi_status=fmi_status.ctypes.data_as(_int_p), fmi_stage=fmi_stage.ctypes.data_as(_int_p))
         report_every = max(1, min(n_steps // 100, 100))
-        double_p = ctypes.POINTER(ctypes.c_double)
-        # The arrays below are updated in place, so their C pointers are made once, not per step.
-        tau_in_p, states_p = tau_in.ctypes.data_as(double_p), states.ctypes.data_as(double_p)
-        active_p = active.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8))
-        status_p, stage_p = ctypes.byref(status), ctypes.byref(stage)
-        all_alive = True
-        for k in range(n_steps + 1):
-            t = times[k]
-            for i, z in damping.get(k, ()):
-                zeta[i] = z
-                plants[i].set_tunable("zeta", z)
-            measured = omega + noise[k]
-            tau, tau_c, tau_n, error, _ = controller.step(reference[k], measured, h)
-            c_omega[k], c_measured[k], c_error[k], c_tau[k], c_tau_c[k], c_tau_n[k], c_zeta[k] = (
-                omega, measured, error, tau, tau_c, tau_n, zeta)
-            if any_torque_noise:  # what the plant gets over the step
-                tau = tau + torque_noise[k]
-            columns["tau_applied"][k] = tau
-            state_log[k] = states
-            # |omega| <= bound is False for NaN too; one reduction each in the common case that all is well
-            if not (all_alive and (np.abs(omega) <= OMEGA_BOUND).all() and np.isfinite(tau).all()):
-                bad = alive & ~(np.isfinite(omega) & (np.abs(omega) <= OMEGA_BOUND) & np.isfinite(tau))
-                for i in np.flatnonzero(bad):
-                    diverged_at[i] = k
-                    alive[i] = False
-                all_alive = bool(alive.all())
-                active[:] = alive
-            if k == n_steps or not alive.any():
-                break
-            if all_alive:
-                tau_in[:] = tau
-            else:
-                tau_in[:] = np.where(alive, tau, 0.0)
-            failed = exchange(n, components, pointers[0], pointers[1], pointers[2], vr_tau, vr_states,
-                              len(STATE_COLUMNS), tau_in_p, t, times[k + 1] - t, states_p, active_p, status_p, stage_p)
-            if failed:
-                raise FMIStatusError(f"{_STAGES[stage.value]} (batch run {failed - 1})", status.value, t)
-            if progress is not None and k % report_every == 0:
-                progress(k / n_steps)
-        for p in plants:
-            p.time = times[k]
+        # segments: up to the next damping change (applied before its sample's controller step, as a single
+        # run does) or the next progress report
+        k = 0
+        while k <= n_steps and active.any():
+            for i, value in damping.get(k, ()):
+                if active[i]:
+                    zeta[i] = value
+                    plants[i].set_tunable("zeta", value)
+            k_end = min(n_steps + 1, (k // report_every + 1) * report_every,
+                        min((e for e in damping if e > k), default=n_steps + 1))
+            if closed_loop(ctypes.byref(batch), k, k_end) != 0:
+                raise MemoryError("the batch's closed loop could not allocate its work memory")
+            k = k_end
+            if progress is not None:
+                progress(min(k, n_steps) / n_steps)
     finally:
-        for p in plants:
-            p.close()
+        for plant in reversed(plants):  # the first, whose function table the others use, last
+            plant.close()
         shutil.rmtree(unpacked[1], ignore_errors=True)
     wall = _time.perf_counter() - started
-    for j, name in enumerate(STATE_COLUMNS):
-        columns[name] = state_log[:, :, j]
+    layout = state_layout(n_a, n_b)["max_abs_tau_rate"].start
     results = []
-    held = controller.theorem1_condition_held
     for i, s in enumerate(scenarios):
-        last = diverged_at[i] if diverged_at[i] is not None else k
+        rows = int(last[i]) + 1
         names = result_columns(s)
-        data = {"time": time_column[:last + 1], **{name: columns[name][:last + 1, i] for name in names[1:]}}
+        data = {"time": np.arange(rows) * h, "reference": reference[i, :rows]}
+        data.update({name: logs[j, i, :rows] for j, name in enumerate(_LOGS) if name in names})
+        data.update({name: state_log[i, :rows, j] for j, name in enumerate(STATE_COLUMNS)})
+        rate = float(z[i, layout])
+        held = rate < configs[i].learning_rate if configs[i].uses_fnn and rows >= 2 else None
         result = RunResult(scenario=s, kind=kind, mode="cs", columns=names, _rows=None, data=data,
                            controller_settings=asdict(configs[i]), noise_std=sigmas[i],
-                           noise_signal_power=powers[i], fmu_guid=plants[0].guid, wall_time=wall / n,
-                           theorem1_condition_held=held[i], max_abs_tau_rate=float(controller.max_abs_tau_rate[i]))
-        if diverged_at[i] is not None:
+                           noise_signal_power=powers[i], fmu_guid=fmu0.guid, wall_time=wall / n,
+                           theorem1_condition_held=held, max_abs_tau_rate=rate)
+        if ended[i] == 1:
             result.diverged = True
-            result.message = f"the run diverged at t = {times[diverged_at[i]]:.6g} s (bound |omega| <= {OMEGA_BOUND:g})"
+            omega, tau = logs[0, i, rows - 1], logs[_LOGS.index("tau_applied"), i, rows - 1]
+            result.message = (f"the run diverged at t = {data['time'][-1]:.6g} s (omega = {omega:.6g} rad/s, "
+                              f"tau = {tau:.6g} N.m; bound |omega| <= {OMEGA_BOUND:g} rad/s)")
+        elif ended[i] == 2:
+            result.failed = True
+            result.message = str(FMIStatusError(_STAGES[int(fmi_stage[i])], int(fmi_status[i]), data["time"][-1],
+                                                plants[i].messages[-1] if plants[i].messages else ""))
         else:
             result.complete = True
         results.append(result)
     return results
+
+
+def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS):
+    """`run_batch` over any number of scenarios, `size` at a time: yields each result in order, and holds at most
+    one batch's samples (a caller that reduces each result to metrics needs memory for `size` runs, not all)."""
+    scenarios = list(scenarios)
+    for start in range(0, len(scenarios), size):
+        yield from run_batch(scenarios[start:start + size], kind, fmu_path)

@@ -394,8 +394,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     fmu_path = _resolve_fmu(args.fmu)
     if args.chunk is not None and not 1 <= args.chunk <= 1024:
         raise UsageError(f"--chunk: {args.chunk} is out of range; allowed: 1 to 1024 cases per lockstep batch")
+    from cosim.apps.cluster import security_from
+
+    security = security_from(args.tls_ca_file, args.tls_cert, args.tls_key)
     outcome = run_study(study, fmu_path, out, scheduler=args.scheduler, workers=args.workers,
-                        save_runs=args.save_runs, chunk=args.chunk)
+                        save_runs=args.save_runs, chunk=args.chunk, security=security)
     print(f"{out}: {outcome['done']} of {outcome['cases']} cases in metrics.csv and metrics.parquet"
           + (f", {outcome['figure']}" if outcome["figure"] else "")
           + (f"; {outcome['failed']} failed (their rows say why)" if outcome.get("failed") else ""))
@@ -444,36 +447,59 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
+MAX_SEEDS = 10_000  # runs of one `simulate --seeds`, each its own CSV; larger studies are what `sweep` is for
+
+
 def _parse_seeds(text: str) -> list[int]:
-    """'1,2,5' or '0-63' (inclusive) or a mix: the noise seeds of a batch."""
+    """'1,2,5' or '0-63' (inclusive) or a mix: the noise seeds of a batch, at most MAX_SEEDS."""
     seeds = []
     try:
         for part in text.split(","):
             if "-" in part.strip()[1:]:
                 low, high = part.split("-", 1)
+                if int(high) - int(low) + 1 + len(seeds) > MAX_SEEDS:  # refused before a huge list is made
+                    raise UsageError(f"--seeds: '{text}' gives more than {MAX_SEEDS} runs; allowed: at most "
+                                     f"{MAX_SEEDS} seeds (a larger study: spherebot sweep, with metrics per case)")
                 seeds.extend(range(int(low), int(high) + 1))
             else:
                 seeds.append(int(part))
     except ValueError:
         raise UsageError(f"--seeds: '{text}' is not allowed; allowed: integers >= 0 like 1,2,5 or 0-63") from None
+    if len(seeds) > MAX_SEEDS:
+        raise UsageError(f"--seeds: '{text}' gives {len(seeds)} runs; allowed: at most {MAX_SEEDS} seeds (a larger "
+                         "study: spherebot sweep, with metrics per case)")
     if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
         raise UsageError(f"--seeds: '{text}' is not allowed; allowed: distinct integers >= 0 like 1,2,5 or 0-63")
     return seeds
 
 
+CSV_BYTES_PER_VALUE = 22  # a double's shortest repr and its comma, at most (a sign, 17 digits, '.', 'e-308')
+
+
+def _check_room(out, scenario, runs: int) -> None:
+    """Refuse, before any run, runs whose CSVs cannot fit on the output's disk."""
+    import shutil
+
+    need = runs * (scenario.steps + 1) * 14 * CSV_BYTES_PER_VALUE
+    free = shutil.disk_usage(out.parent if str(out.parent) else ".").free
+    if need > free:
+        raise UsageError(f"--seeds: {runs} runs of {scenario.steps + 1} rows need up to {need / 2**30:.1f} GiB, and "
+                         f"{out.parent} has {free / 2**30:.1f} GiB free; allowed: fewer seeds or another --out")
+
+
 def _simulate_seeds(args, scenario, out) -> int:
-    """One scenario over several noise seeds, run as one lockstep batch (Co-Simulation)."""
+    """One scenario over several noise seeds, run in lockstep batches (Co-Simulation), each run written as it
+    comes (memory for one batch, not all)."""
     import dataclasses
 
-    from cosim.batch import run_batch
+    from cosim.batch import run_batches
     from cosim.results import check_output_path, write_run
 
     if args.mode != "cs":
         raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
-    if args.compiled_controller or args.controller_fmu or args.coupling != "immediate":
-        option = ("--compiled-controller" if args.compiled_controller else
-                  "--controller-fmu" if args.controller_fmu else "--coupling")
-        raise UsageError(f"{option}: a batch over --seeds has its own vectorized controller and couples immediately; "
+    if args.controller_fmu or args.coupling != "immediate":
+        option = "--controller-fmu" if args.controller_fmu else "--coupling"
+        raise UsageError(f"{option}: a batch over --seeds steps the compiled controller and couples immediately; "
                          "allowed: one run at a time")
     if args.log_parameters:
         raise UsageError("--seeds does not log the FNN's parameters; run seeds one at a time for that")
@@ -483,8 +509,9 @@ def _simulate_seeds(args, scenario, out) -> int:
     inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu]
     for seed in seeds:
         check_output_path(out.with_name(f"{out.stem}_seed{seed}{out.suffix}"), inputs)
+    _check_room(out, scenario, len(seeds))
     fmu_path = _resolve_fmu(args.fmu)
-    results = run_batch([dataclasses.replace(scenario, seed=s) for s in seeds], args.controller, fmu_path)
+    results = run_batches([dataclasses.replace(scenario, seed=s) for s in seeds], args.controller, fmu_path)
     failed = 0
     for seed, result in zip(seeds, results):
         target = out.with_name(f"{out.stem}_seed{seed}{out.suffix}")
@@ -603,7 +630,10 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: all cores)")
     sweep.add_argument("--save-runs", action="store_true", help="also write every run's CSV into DIR/runs")
     sweep.add_argument("--chunk", type=int, metavar="N",
-                       help="cases per lockstep batch (default: one chunk per worker, at most 128)")
+                       help="cases per task (default: about four tasks per worker; at most 16 with --save-runs)")
+    sweep.add_argument("--tls-ca-file", metavar="PEM", help="with a tls:// scheduler: the CA that signed its certificate")
+    sweep.add_argument("--tls-cert", metavar="PEM", help="with a tls:// scheduler: this client's certificate")
+    sweep.add_argument("--tls-key", metavar="PEM", help="with a tls:// scheduler: this client's private key")
     sweep.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     sweep.set_defaults(handler=_cmd_sweep)
 

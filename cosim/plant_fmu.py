@@ -278,6 +278,16 @@ class FMUInstance:
         self.close()
 
 
+def _with_functions(cls, table: dict):
+    """An FMPy FMU class whose objects take their ctypes function table from `table` instead of reading it."""
+
+    class Sibling(cls):
+        def _loadFunctions(self) -> None:
+            self._functions = table
+
+    return Sibling
+
+
 class PlantFMU(FMUInstance):
     """One instance of the plant FMU in Model Exchange ("me") or Co-Simulation ("cs").
 
@@ -301,10 +311,14 @@ class PlantFMU(FMUInstance):
     unpacked : tuple, optional
         ``(model_description, folder)`` of an FMU already checked and unpacked by
         `unpack_fmu`, shared by many instances (a batch); the caller removes the folder.
+    sibling : PlantFMU, optional
+        An instance of the same unpacked FMU and mode whose FMPy function table this one reuses
+        (FMPy reads every fmi2 function's signature per object: 8 ms, more than a short run's
+        work in a batch). The sibling must stay open while this instance is used.
     """
 
     def __init__(self, path, mode: str = "me", substeps: int = 1, solver: str = "rk4",
-                 relative_tolerance: float = 1e-10, unpacked=None):
+                 relative_tolerance: float = 1e-10, unpacked=None, sibling: "PlantFMU | None" = None):
         from fmpy.fmi2 import FMU2Model, FMU2Slave
 
         self.path = Path(path)
@@ -327,6 +341,10 @@ class PlantFMU(FMUInstance):
         self.guid = md.guid
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         cls = FMU2Model if mode == "me" else FMU2Slave
+        if sibling is not None:
+            if sibling.mode != mode or sibling._unzipdir != self._unzipdir or sibling.fmu is None:
+                raise ValueError("a sibling must be an open instance of the same unpacked FMU and mode")
+            cls = _with_functions(cls, sibling.fmu._functions)
         try:
             self.fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, modelIdentifier=interface.modelIdentifier,
                            instanceName="plant")

@@ -403,6 +403,66 @@ def test_an_unreachable_scheduler_is_one_line(workdir, fmu_path):
     assert_clean_failure(done, 2, r"--scheduler: cannot reach tcp://127.0.0.1:9 within 10 s")
 
 
+@pytest.mark.parametrize("address, pattern", [
+    ("inproc://127.0.0.1/1/1", r"--scheduler: 'inproc://127.0.0.1/1/1' has protocol 'inproc'; allowed: tcp://"),
+    ("tls://127.0.0.1:9", r"--scheduler: cannot reach tls://127.0.0.1:9 within 10 s .*tls://"),
+])
+def test_a_wrong_protocol_scheduler_is_one_line(workdir, fmu_path, address, pattern):
+    path = workdir / "protocol.toml"
+    path.write_text(STUDY_HEAD + '[grid]\n"plant.zeta" = [0.2, 0.5]\n')
+    out = workdir / "protocol-out"
+    done = spherebot(["sweep", str(path), "--out", str(out), "--scheduler", address, "--fmu", str(fmu_path)])
+    assert_clean_failure(done, 2, pattern)
+    assert not out.exists()
+
+
+def test_a_sweep_refuses_an_fmu_of_another_kind_before_any_case(workdir, fmu_path):
+    """A controller FMU (or any FMU not the plant) would fail every case: refused once, up front."""
+    from fmu import build_fmu
+    from fmu.controller_model import controller_model
+
+    path = workdir / "kind.toml"
+    path.write_text(STUDY_HEAD + '[grid]\n"plant.zeta" = [0.2, 0.5]\n')
+    out = workdir / "kind-out"
+    done = spherebot(["sweep", str(path), "--out", str(out), "--workers", "1", "--fmu",
+                      str(build_fmu(model=controller_model()))])
+    assert_clean_failure(done, 2, r"not a SphericalRobot FMU")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("seeds, pattern", [("0-999999", r"--seeds: '0-999999' gives more than 10000 runs"),
+                                            ("0-9999,20000", r"--seeds: '0-9999,20000' gives 10001 runs")])
+def test_seed_counts_are_bounded_up_front(workdir, fmu_path, seeds, pattern):
+    out = workdir / "many.csv"
+    done = spherebot(["simulate", "--scenario", "noisy", "--controller", "pid", "--mode", "cs", "--out", str(out),
+                      "--seeds", seeds, "--fmu", str(fmu_path)])
+    assert_clean_failure(done, 2, pattern)
+    assert not list(workdir.glob("many_seed*"))
+
+
+def test_a_damaged_compiled_library_is_rebuilt_and_an_unusable_cache_is_one_line(tmp_path, fmu_path):
+    """The batch's closed loop (like every cached library) is checked against its seal: damaged in place, it is
+    built again instead of being loaded (which can kill the process with SIGBUS); a cache that is a file is one
+    line."""
+    cache = tmp_path / "cache"
+    env = dict(os.environ, SPHEREBOT_CACHE_DIR=str(cache))
+    args = [sys.executable, "-m", "cosim.cli", "simulate", "--scenario", "noisy", "--controller", "pid-fnn", "--mode",
+            "cs", "--seeds", "1,2", "--out", str(tmp_path / "r.csv"), "--fmu", str(fmu_path)]
+    first = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert first.returncode == 0, first.stderr
+    (library,) = cache.glob("batch_closed_loop-3x3-*.so")
+    before = (tmp_path / "r_seed2.csv").read_bytes()
+    library.write_bytes(library.read_bytes()[:4096])  # truncated in place
+    again = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert (tmp_path / "r_seed2.csv").read_bytes() == before and library.stat().st_size > 4096
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    done = subprocess.run(args, capture_output=True, text=True, cwd=ROOT, timeout=600,
+                          env=dict(os.environ, SPHEREBOT_CACHE_DIR=str(blocked)))
+    assert_clean_failure(done, 1, r"the build cache .*a-file is not a folder")
+
+
 def test_the_fmus_log_stays_off_stdout_and_the_sidecar_is_strict_json(workdir, fmu_path):
     import json
 

@@ -29,36 +29,70 @@ def test_batch_controller_equals_scalar_controllers(kind):
         omega = omega + 1e-3 * (out[0] - 0.2 * omega) / 0.3
 
 
-def test_batch_runs_equal_single_runs(fmu_path):
-    """Within 1e-12 where the learning converges; 1e-5 where it chatters (alpha = 300).
+def _assert_same_runs(batch, singles):
+    for result, single in zip(batch, singles):
+        assert result.columns == single.columns and result.complete == single.complete
+        assert result.rows == single.rows  # every double, bit for bit
+        assert result.theorem1_condition_held == single.theorem1_condition_held
+        assert result.max_abs_tau_rate == single.max_abs_tau_rate
+        assert result.noise_std == single.noise_std and result.message == single.message
 
-    NumPy's exp rounds differently from libm's in the last bit for a few % of arguments;
-    a chattering network amplifies that over 15,000 steps.
-    """
+
+def test_batch_runs_equal_single_runs(fmu_path):
+    """Bit for bit, a chattering network (alpha = 300) and damping changes included: one code path (libm)."""
     base = load_scenario("damping-steps")
     scenarios = [dataclasses.replace(base, controller={"learning_rate": rate}) for rate in (30.0, 100.0, 300.0)]
     scenarios.append(dataclasses.replace(load_scenario("nominal")))
-    tolerances = (1e-12, 1e-12, 1e-5, 1e-12)
-    batch = run_batch(scenarios, "pid-fnn", fmu_path)
-    for scenario, result, tolerance in zip(scenarios, batch, tolerances):
-        single = run(scenario, "pid-fnn", fmu_path, "cs")
-        assert result.complete and len(result.rows) == len(single.rows)
-        for name in COLUMNS:
-            np.testing.assert_allclose(result.array(name), single.array(name), rtol=tolerance, atol=tolerance,
-                                       err_msg=name)
-        assert result.theorem1_condition_held == single.theorem1_condition_held
-        assert result.max_abs_tau_rate == pytest.approx(single.max_abs_tau_rate, rel=1e-12)
+    _assert_same_runs(run_batch(scenarios, "pid-fnn", fmu_path), [run(s, "pid-fnn", fmu_path, "cs") for s in scenarios])
 
 
-def test_noisy_runs_are_chaotic_so_batch_agrees_statistically(fmu_path):
-    """A 1e-15 change of the noise moves a noisy PID + FNN trajectory by ~1e-2: compare statistics, not samples."""
+@pytest.mark.parametrize("kind", ["pd", "pid", "pd-fnn"])
+def test_every_kind_in_a_batch_equals_its_single_run(fmu_path, kind):
+    scenarios = [load_scenario("damping-steps"), dataclasses.replace(load_scenario("noisy"), seed=2)]
+    _assert_same_runs(run_batch(scenarios, kind, fmu_path), [run(s, kind, fmu_path, "cs") for s in scenarios])
+
+
+def test_noisy_runs_are_chaotic_yet_the_batch_equals_them(fmu_path):
+    """A 1e-15 change of the noise moves a noisy PID + FNN trajectory by ~1e-2; the batch still gives every bit."""
     base = load_scenario("noisy")
     scenarios = [dataclasses.replace(base, seed=s) for s in range(3)]
-    batch = run_batch(scenarios, "pid-fnn", fmu_path)
-    for scenario, result in zip(scenarios, batch):
-        single = run(scenario, "pid-fnn", fmu_path, "cs")
-        np.testing.assert_array_equal(result.array("omega_measured")[:50], single.array("omega_measured")[:50])
-        assert np.mean(np.abs(result.array("error"))) == pytest.approx(np.mean(np.abs(single.array("error"))), rel=0.1)
+    _assert_same_runs(run_batch(scenarios, "pid-fnn", fmu_path), [run(s, "pid-fnn", fmu_path, "cs") for s in scenarios])
+
+
+_SAME_BITS = """
+import dataclasses, sys
+import numpy as np
+from cosim.batch import run_batch
+from cosim.master import run
+from cosim.scenario import load_scenario
+base = load_scenario("noisy")
+runs = [dataclasses.replace(base, seed=0), dataclasses.replace(base, seed=1, noise_where="torque", noise_snr_of="signal")]
+d = np.exp(np.linspace(-30.0, 0.0, 100_001))  # the SIMD exp in use, if any, differs from libm's here
+simd = int(np.count_nonzero(d != np.array([__import__("math").exp(x) for x in np.linspace(-30.0, 0.0, 100_001)])))
+batch = run_batch(runs, "pid-fnn", sys.argv[1])
+same = all(b.rows == run(s, "pid-fnn", sys.argv[1], "cs").rows for s, b in zip(runs, batch))
+print(simd, same)
+"""
+
+
+@pytest.mark.parametrize("disabled", ["", "X86_V4 AVX512_ICL AVX512_SPR"], ids=["numpy-dispatch-as-found",
+                                                                                 "numpy-without-avx512"])
+def test_a_noisy_batch_equals_single_runs_whatever_numpy_dispatches(fmu_path, disabled):
+    """With NumPy's AVX-512 paths enabled (where the CPU has them) and disabled: the same bits, because neither the
+    batch nor the single run computes with NumPy's exp. The first number printed shows whether NumPy's exp differs
+    from libm's on this machine (it does with AVX-512); the verdict must not depend on it."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    if disabled:
+        env["NPY_DISABLE_CPU_FEATURES"] = disabled
+    done = subprocess.run([sys.executable, "-c", _SAME_BITS, str(fmu_path)], env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    simd_differs, same = done.stdout.split()
+    assert same == "True", f"batch != single runs (NumPy's exp differs from libm's in {simd_differs} of 100001)"
 
 
 def test_a_diverging_run_does_not_stop_the_others(fmu_path):

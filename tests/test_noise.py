@@ -108,8 +108,7 @@ def test_a_batch_run_equals_the_single_run(fmu_path, noise):
     seeds = [dataclasses.replace(s, seed=k) for k in (3, 4)]
     for single, batch in zip([run(x, "pid-fnn", fmu_path, "cs") for x in seeds], run_batch(seeds, "pid-fnn", fmu_path)):
         assert single.columns == batch.columns and single.noise_std == batch.noise_std
-        for column in single.columns:
-            np.testing.assert_allclose(batch.array(column), single.array(column), rtol=0, atol=1e-12, err_msg=column)
+        assert single.rows == batch.rows  # bit for bit: one code path (libm), whatever NumPy dispatches to
 
 
 def test_sidecar_records_the_reading(fmu_path, tmp_path):

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..batch import run_batch
+from ..batch import BATCH_RUNS, run_batches
 from ..metrics import (MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, TAIL_WINDOW, mean_interval,
                        noise_run_metrics)
 from ..results import atomic_write, csv_bytes
@@ -51,7 +51,6 @@ DEAD_ZONE_FACTOR = 2.0  # the dead zone: this many times the learning error's no
 COMPARED = ("rise_time_ma", "settling_time_ma", "iae")  # the claim's words: rise time, settling time, robustness
 SEGMENT_COLUMNS = ("reading", "derivative", "learning", "dead_zone", "controller", "seed", "segment") \
     + NOISE_METRIC_NAMES + ("complete",)
-BATCH_SIZE = 128  # runs per lockstep batch: bounds memory (a batch keeps its rows until its metrics are taken)
 
 
 def _cell_scenario(base: Scenario, reading: str, derivative: str, learning: str, dead_zone: float, seed: int):
@@ -66,7 +65,7 @@ def _cell_scenario(base: Scenario, reading: str, derivative: str, learning: str,
 def _chunk_metrics(chunk, kind, fmu_path):
     """One lockstep batch: key -> (segment metrics, complete, spread of tau_c before the first change)."""
     out = {}
-    for (key, scenario), result in zip(chunk, run_batch([s for _, s in chunk], kind, fmu_path)):
+    for (key, scenario), result in zip(chunk, run_batches([s for _, s in chunk], kind, fmu_path)):
         t = result.array("time")
         if result.complete:
             ms = noise_run_metrics(t, result.array("reference"), result.array("omega"), result.array("tau"),
@@ -81,12 +80,12 @@ def _chunk_metrics(chunk, kind, fmu_path):
 
 
 def _run_all(jobs, kind, fmu_path, progress, workers):
-    """Every job (key, scenario) in lockstep batches of BATCH_SIZE, spread over `workers` processes."""
+    """Every job (key, scenario) in lockstep batches of BATCH_RUNS, spread over `workers` processes."""
     from concurrent.futures import as_completed
 
     from .processes import spawn_pool, stop_pool
 
-    chunks = [jobs[k:k + BATCH_SIZE] for k in range(0, len(jobs), BATCH_SIZE)]
+    chunks = [jobs[k:k + BATCH_RUNS] for k in range(0, len(jobs), BATCH_RUNS)]
     out, done = {}, 0
     if workers <= 1 or len(chunks) == 1:
         for chunk in chunks:

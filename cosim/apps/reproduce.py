@@ -128,7 +128,7 @@ def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS)
     """The noisy scenario under PID and PID + FNN over `seeds` seeds (lockstep batches), compared seed-paired."""
     import dataclasses
 
-    from ..batch import run_batch
+    from ..batch import run_batches
     from ..metrics import noise_run_metrics
     from .noise_study import compare_runs
 
@@ -138,7 +138,8 @@ def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS)
     per_kind, rows = {}, []
     for kind in ("pid", "pid-fnn"):
         runs = []
-        for seed, r in enumerate(run_batch([dataclasses.replace(base, seed=s) for s in range(seeds)], kind, fmu_path)):
+        for seed, r in enumerate(run_batches([dataclasses.replace(base, seed=s) for s in range(seeds)], kind,
+                                             fmu_path)):
             if not r.complete:
                 raise RunFailed(f"noisy with {kind}, seed {seed}: {r.message}")
             ms = noise_run_metrics(r.array("time"), r.array("reference"), r.array("omega"), r.array("tau"))

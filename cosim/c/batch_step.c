@@ -1,29 +1,101 @@
-/* Lockstep stepping of N Co-Simulation instances of one FMU, for the batch master.
- * One call sets every instance's input, steps it and reads its n_output outputs, so the Python
- * side pays one ctypes call per step instead of three per instance. Knows FMI 2.0 only. */
+/* The lockstep batch's closed loop in C: N runs of the master's loop, each a controller (the step CasADi
+ * generated from controller/symbolic.py, compiled into this library before this file) and one FMI 2.0
+ * Co-Simulation instance of the plant.
+ *
+ * Per run and sampling instant k, exactly the single run's operations (cosim/master.py) in its order:
+ *   measured = omega + noise_k (measurement readings only); controller step; the row; applied torque =
+ *   tau + torque noise_k (torque readings only); diverged if omega or the applied torque is not finite or
+ *   |omega| > bound; then set tau, fmi2DoStep(t_k, t_k+1 - t_k), read the states.
+ * So each run's doubles are the single run's on any CPU: both use libm, neither NumPy's SIMD exp. */
 
-#include <stddef.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
 
 typedef void *component_t;
 typedef int (*set_real_t)(component_t, const unsigned *, size_t, const double *);
 typedef int (*get_real_t)(component_t, const unsigned *, size_t, double *);
 typedef int (*do_step_t)(component_t, double, double, int);
 
-/* output: n x n_output, row-major. Returns 0, or 1 + the index of the first instance whose call failed; *status its status
- * and *stage which call: 1 fmi2SetReal, 2 fmi2DoStep, 3 fmi2GetReal. */
-int batch_exchange(int n, component_t *components, set_real_t *set_real, do_step_t *do_step, get_real_t *get_real,
-                   unsigned vr_input, const unsigned *vr_output, size_t n_output, const double *input, double t,
-                   double h, double *output, const unsigned char *active, int *status, int *stage) {
-    int i, s;
-    for (i = 0; i < n; i++) { /* each instance may come from its own copy of the library */
-        if (!active[i]) continue; /* a run that has stopped (diverged) is not stepped again */
-        if ((s = set_real[i](components[i], &vr_input, 1, &input[i])) != 0) { *status = s; *stage = 1; return i + 1; }
-        if ((s = do_step[i](components[i], t, h, 1)) != 0) { *status = s; *stage = 2; return i + 1; }
-        if ((s = get_real[i](components[i], vr_output, n_output, &output[i * n_output])) != 0) {
-            *status = s;
-            *stage = 3;
-            return i + 1;
+enum { NOISE_NONE = 0, NOISE_MEASUREMENT = 1, NOISE_TORQUE = 2 };
+enum { N_STATES = 4, N_COLUMNS = 8 };
+/* the per-run logs, in this order, each n x (n_steps + 1) row-major (run-major: a run's samples contiguous) */
+enum { LOG_OMEGA, LOG_MEASURED, LOG_ERROR, LOG_TAU, LOG_TAU_C, LOG_TAU_N, LOG_ZETA, LOG_TAU_APPLIED };
+
+/* Mirrored by cosim/batch.py's _Batch (ctypes.Structure): keep the two in the same order. */
+typedef struct {
+    int n, n_steps, nz, np, omega_state;
+    double h, omega_bound;
+    component_t *components;
+    set_real_t *set_real;
+    do_step_t *do_step;
+    get_real_t *get_real;
+    unsigned vr_tau;
+    const unsigned *vr_states;       /* N_STATES value references */
+    double *z;                       /* n x nz: each run's controller memory, updated */
+    const double *p;                 /* n x np: each run's settings */
+    double *states;                  /* n x N_STATES: now */
+    const double *zeta;              /* n: the damping now (the caller changes it at events) */
+    const unsigned char *noise_kind; /* n: NOISE_* */
+    const double *reference, *noise; /* n x (n_steps + 1) */
+    double *logs[N_COLUMNS];         /* LOG_* */
+    double *state_log;               /* n x (n_steps + 1) x N_STATES */
+    unsigned char *active;           /* n: 1 while the run goes on */
+    int *last;                       /* n: the last sample logged */
+    int *ended;                      /* n: 0 running or complete, 1 diverged, 2 an FMI call failed */
+    int *fmi_status, *fmi_stage;     /* n: with ended = 2, the status and the call (1 set, 2 doStep, 3 get) */
+} batch_t;
+
+/* Samples k_begin ... k_end - 1 of every active run (k_end <= n_steps + 1). Returns 0, or -1 when the controller
+ * step's work memory cannot be had. */
+int batch_run(batch_t *b, int k_begin, int k_end) {
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    controller_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    const double **arg = calloc(sz_arg > 5 ? sz_arg : 5, sizeof *arg);
+    double **res = calloc(sz_res > 6 ? sz_res : 6, sizeof *res);
+    casadi_int *iw = calloc(sz_iw > 1 ? sz_iw : 1, sizeof *iw);
+    double *w = calloc(sz_w > 1 ? sz_w : 1, sizeof *w);
+    double *z_next = calloc(b->nz, sizeof *z_next);
+    int failed = !arg || !res || !iw || !w || !z_next;
+    const long stride = b->n_steps + 1;
+    double step_in[3], out[5]; /* reference, measurement, dt; tau, tau_c, tau_n, error, error_rate */
+    for (int i = 0; !failed && i < b->n; i++) {
+        double *z = b->z + (long)i * b->nz, *x = b->states + (long)i * N_STATES;
+        arg[0] = z; arg[1] = &step_in[0]; arg[2] = &step_in[1]; arg[3] = &step_in[2]; arg[4] = b->p + (long)i * b->np;
+        res[0] = z_next;
+        for (int m = 0; m < 5; m++) res[m + 1] = &out[m];
+        for (int k = k_begin; k < k_end && b->active[i]; k++) {
+            const long at = (long)i * stride + k;
+            double omega = x[b->omega_state];
+            double measured = b->noise_kind[i] == NOISE_MEASUREMENT ? omega + b->noise[at] : omega;
+            step_in[0] = b->reference[at]; step_in[1] = measured; step_in[2] = b->h;
+            if (controller_step(arg, res, iw, w, 0) != 0) { failed = 1; break; }
+            memcpy(z, z_next, sizeof(double) * b->nz);
+            double applied = b->noise_kind[i] == NOISE_TORQUE ? out[0] + b->noise[at] : out[0];
+            double *const *log = b->logs;
+            log[LOG_OMEGA][at] = omega; log[LOG_MEASURED][at] = measured; log[LOG_ERROR][at] = out[3];
+            log[LOG_TAU][at] = out[0]; log[LOG_TAU_C][at] = out[1]; log[LOG_TAU_N][at] = out[2];
+            log[LOG_ZETA][at] = b->zeta[i]; log[LOG_TAU_APPLIED][at] = applied;
+            memcpy(b->state_log + at * N_STATES, x, sizeof(double) * N_STATES);
+            b->last[i] = k;
+            if (!(isfinite(omega) && -b->omega_bound <= omega && omega <= b->omega_bound && isfinite(applied))) {
+                b->ended[i] = 1;
+                b->active[i] = 0;
+                break;
+            }
+            if (k == b->n_steps) break;
+            const double t = k * b->h, t_next = (k + 1) * b->h; /* the grid k h exactly, as the single run's */
+            component_t c = b->components[i];
+            int s, stage = 0;
+            if ((s = b->set_real[i](c, &b->vr_tau, 1, &applied)) != 0) stage = 1;
+            else if ((s = b->do_step[i](c, t, t_next - t, 1)) != 0) stage = 2;
+            else if ((s = b->get_real[i](c, b->vr_states, N_STATES, x)) != 0) stage = 3;
+            if (stage) {
+                b->ended[i] = 2; b->fmi_status[i] = s; b->fmi_stage[i] = stage; b->active[i] = 0;
+                break;
+            }
         }
     }
-    return 0;
+    free(arg); free(res); free(iw); free(w); free(z_next);
+    return failed ? -1 : 0;
 }
