@@ -12,7 +12,8 @@ from pathlib import Path
 
 from .errors import ConfigurationError
 
-__all__ = ["check_output_path", "atomic_write", "write_csv", "write_run", "sidecar_path", "file_sha256"]
+__all__ = ["check_output_path", "atomic_write", "csv_bytes", "write_csv", "write_run", "sidecar_bytes", "sidecar_path",
+           "file_sha256"]
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -188,11 +189,19 @@ def sidecar(result, fmu_path) -> dict:
     }
 
 
+def sidecar_bytes(result, fmu_path, fmu_label: str | None = None) -> bytes:
+    """The sidecar as written: strict JSON. `fmu_label` is the FMU's path to record where `fmu_path` is a copy
+    (a sweep worker's copy of the client's FMU: the same bytes, another place)."""
+    meta = sidecar(result, fmu_path)
+    if fmu_label is not None:
+        meta["fmu"]["path"] = fmu_label
+    return (json.dumps(_strict(meta), indent=2, allow_nan=False) + "\n").encode()
+
+
 def write_run(csv_path, result, fmu_path) -> None:
     """The run's CSV and its sidecar; each replaced atomically."""
     write_csv(csv_path, result.columns, result.rows)
-    atomic_write(sidecar_path(csv_path), (json.dumps(_strict(sidecar(result, fmu_path)), indent=2, allow_nan=False)
-                                           + "\n").encode())
+    atomic_write(sidecar_path(csv_path), sidecar_bytes(result, fmu_path))
 
 
 def _strict(value):

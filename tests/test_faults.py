@@ -123,7 +123,8 @@ def test_a_failing_sweep_case_is_recorded_and_the_rest_finish(fmu_path, tmp_path
     monkeypatch.setattr(master, "run", run_or_fail)
     (tmp_path / "out" / "cases").mkdir(parents=True)
     fmu_bytes = open(fmu_path, "rb").read()
-    rows = [sweep.run_case(study, c, fmu_bytes, str(tmp_path / "out"), False) for c in study.cases]
+    outcomes = [o for c in study.cases for o in sweep.run_case(study, c, fmu_bytes, str(fmu_path), False)]
+    rows = [sweep._store(tmp_path / "out", o) for o in outcomes]  # what the client does with each answer
     assert [bool(r.get("failed")) for r in rows] == [False, True, False]
     assert rows[1]["error"] == "RuntimeError: a defect in this case"
     stored = json.loads((tmp_path / "out" / "cases" / f"{rows[1]['case']}.json").read_text())

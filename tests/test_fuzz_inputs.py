@@ -122,12 +122,11 @@ def test_no_study_file_ends_in_an_internal_error(fmu_path, tmp_path_factory, cap
         return
     if len(study.cases) > 12:
         return
-    (folder / "out" / "cases").mkdir(parents=True)
     fmu_bytes = open(fmu_path, "rb").read()
     for part in plan_chunks(study, study.cases, workers=1):
-        rows = (run_chunk if len(part) > 1 else lambda s, p, *a: [run_case(s, p[0], *a)])(
-            study, part, fmu_bytes, str(folder / "out"), False)
-        for row in rows:  # a case either ran (complete or diverged) or is recorded as failed with a message
+        outcomes = (run_chunk if len(part) > 1 else lambda s, p, *a: run_case(s, p[0], *a))(
+            study, part, fmu_bytes, str(fmu_path), False)
+        for row in (o["row"] for o in outcomes):  # each case ran (complete or diverged) or is failed with a message
             assert row.get("complete") or row.get("diverged") or row.get("failed"), row
             if row.get("failed"):
                 assert "internal" not in row["error"].lower()

@@ -102,7 +102,8 @@ def test_sweep_on_a_local_cluster_resumes(study_dir, fmu_path):
 def test_sweep_on_an_existing_scheduler(study_dir, fmu_path):
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
         out = study_dir / "remote"
         assert main(["sweep", str(study_dir / "study.toml"), "--out", str(out), "--scheduler",
                      cluster.scheduler_address, "--fmu", str(fmu_path)]) == 0
@@ -132,13 +133,15 @@ def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
 
 
 def test_chunked_results_equal_single_runs(study_dir, fmu_path):
-    """Lockstep chunks give each case what the single-run master gives it alone (noise-free: within 1e-9)."""
+    """Lockstep chunks give each case what the single-run master gives it alone: the same metrics, to the bit."""
     from cosim.apps.sweep import _case_row, case_id, case_scenario, plan_chunks
     from cosim.master import run
 
     (study_dir / "quiet.toml").write_text(STUDY.replace('"noise.seed" = { integers = [0, 99] }\n', ""))
     study = load_study(study_dir / "quiet.toml")
-    assert [len(c) for c in plan_chunks(study, study.cases, workers=2)] == [4, 4]
+    assert [len(c) for c in plan_chunks(study, study.cases, workers=2)] == [1] * 8  # four tasks per worker
+    assert [len(c) for c in plan_chunks(study, study.cases, workers=1)] == [2] * 4
+    assert [len(c) for c in plan_chunks(study, study.cases, workers=1, chunk=8)] == [8]
     out = study_dir / "chunked"
     assert main(["sweep", str(study_dir / "quiet.toml"), "--out", str(out), "--workers", "2", "--fmu",
                  str(fmu_path)]) == 0
@@ -147,7 +150,7 @@ def test_chunked_results_equal_single_runs(study_dir, fmu_path):
         alone = _case_row(study, case_id(overrides), overrides, run(case_scenario(study, overrides), study.controller,
                                                                     fmu_path, "cs"))
         for name in ("worst_settling_time", "iae", "worst_overshoot", "worst_takeover_ratio"):
-            assert frame.loc[case_id(overrides), name] == pytest.approx(alone[name], rel=1e-9, abs=1e-12), name
+            assert frame.loc[case_id(overrides), name] == alone[name], name  # CSV holds repr: the same double
 
 
 def test_a_killed_worker_loses_no_case(study_dir, fmu_path):

@@ -27,6 +27,7 @@ assembled from the case files at the end, plus `figure.png` for a one- or two-ax
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
@@ -219,6 +220,8 @@ def _case_row(study: Study, identifier: str, overrides: dict, result) -> dict:
 
     row = {"case": identifier, **overrides, "complete": result.complete, "diverged": result.diverged,
            "max_abs_tau_rate": result.max_abs_tau_rate, "wall_time": result.wall_time}
+    if result.failed:  # an FMI call failed: the row says which
+        row.update(failed=True, error=result.message)
     if result.complete:
         ms = run_metrics(result.array("time"), result.array("reference"), result.array("omega"))
         settle = [math.inf if math.isnan(m["settling_time"]) else m["settling_time"] for m in ms]
@@ -232,54 +235,72 @@ def _case_row(study: Study, identifier: str, overrides: dict, result) -> dict:
     return row
 
 
-def _store(study, overrides, result, fmu_path, out: Path, save_run: bool) -> dict:
-    from ..results import atomic_write, write_run
+def _outcome(study: Study, overrides: dict, result, fmu_path: str, fmu_label: str, save_run: bool) -> dict:
+    """What a worker sends back for one case: its metrics row, and with --save-runs its run's CSV and sidecar."""
+    from ..results import csv_bytes, sidecar_bytes
 
     identifier = case_id(overrides)
-    row = _case_row(study, identifier, overrides, result)
+    outcome = {"row": _case_row(study, identifier, overrides, result)}
     if save_run:
-        (out / "runs").mkdir(exist_ok=True)
-        write_run(out / "runs" / f"{identifier}.csv", result, fmu_path)
-    atomic_write(out / "cases" / f"{identifier}.json", (json.dumps(row, allow_nan=True) + "\n").encode())
-    return row
+        outcome["run"] = (csv_bytes(result.columns, result.rows), sidecar_bytes(result, fmu_path, fmu_label))
+    return outcome
 
 
-def _failed_row(study: Study, overrides: dict, exc: BaseException, out: Path) -> dict:
+def _failed_outcome(overrides: dict, exc: BaseException) -> dict:
     """A case that raised: recorded as failed with its message, so the sweep goes on and the row says why."""
-    from ..results import atomic_write
-
-    identifier = case_id(overrides)
-    row = {"case": identifier, **overrides, "complete": False, "diverged": False, "failed": True,
-           "error": f"{type(exc).__name__}: {exc}"}
-    atomic_write(out / "cases" / f"{identifier}.json", (json.dumps(row, allow_nan=True) + "\n").encode())
-    return row
+    return {"row": {"case": case_id(overrides), **overrides, "complete": False, "diverged": False, "failed": True,
+                    "error": f"{type(exc).__name__}: {exc}"}}
 
 
-def run_case(study: Study, overrides: dict, fmu_bytes: bytes, out_dir: str, save_run: bool) -> dict:
-    """Run one case on a worker: its own FMU instance; returns and stores its metrics row."""
+def run_case(study: Study, overrides: dict, fmu_bytes: bytes, fmu_label: str, save_run: bool) -> list[dict]:
+    """Run one case alone on a worker (its own FMU instance); returns its outcome, in a list as `run_chunk`.
+
+    Nothing is read from or written to the client's paths: the study travels as data, the FMU as bytes."""
     from ..master import run
 
     fmu_path = _worker_fmu(fmu_bytes)
     try:
         result = run(case_scenario(study, overrides), study.controller, fmu_path, study.mode)
     except Exception as exc:  # one bad case must not abort the sweep
-        return _failed_row(study, overrides, exc, Path(out_dir))
-    return _store(study, overrides, result, fmu_path, Path(out_dir), save_run)
+        return [_failed_outcome(overrides, exc)]
+    return [_outcome(study, overrides, result, fmu_path, fmu_label, save_run)]
 
 
-def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, out_dir: str, save_run: bool) -> list[dict]:
-    """Run a chunk of lockstep-compatible cases as one batch on a worker; each case's row is stored as it would be
-    alone (cases/<id>.json, atomically), so a chunk cut short loses nothing already stored."""
-    from ..batch import run_batch
+def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, fmu_label: str, save_run: bool) -> list[dict]:
+    """Run a chunk of lockstep-compatible cases on a worker, BATCH_RUNS at a time, each batch reduced to its
+    outcomes before the next starts (so a chunk of any size holds at most BATCH_RUNS runs' samples)."""
+    from ..batch import BATCH_RUNS, run_batch
 
     fmu_path = _worker_fmu(fmu_bytes)
-    scenarios = [case_scenario(study, overrides) for overrides in chunk]
-    try:
-        results = run_batch(scenarios, study.controller, fmu_path)
-    except Exception:  # e.g. one instance's FMI call failed: run the cases alone, each recorded on its own
-        return [run_case(study, overrides, fmu_bytes, out_dir, save_run) for overrides in chunk]
-    return [_store(study, overrides, result, fmu_path, Path(out_dir), save_run)
-            for overrides, result in zip(chunk, results)]
+    outcomes = []
+    for start in range(0, len(chunk), BATCH_RUNS):
+        part = chunk[start:start + BATCH_RUNS]
+        try:
+            results = run_batch([case_scenario(study, overrides) for overrides in part], study.controller, fmu_path)
+        except Exception:  # e.g. an instance the FMU refused: run the cases alone, each recorded on its own
+            for overrides in part:
+                outcomes.extend(run_case(study, overrides, fmu_bytes, fmu_label, save_run))
+            continue
+        outcomes.extend(_outcome(study, overrides, result, fmu_path, fmu_label, save_run)
+                        for overrides, result in zip(part, results))
+        del results
+    return outcomes
+
+
+def _store(out: Path, outcome: dict) -> dict:
+    """On the client: a case's run files (with --save-runs), then its case file, each atomically; the case file
+    last, so a case counted done has everything it should."""
+    from ..results import atomic_write, sidecar_path
+
+    row = outcome["row"]
+    if "run" in outcome:
+        csv, meta = outcome["run"]
+        target = out / "runs" / f"{row['case']}.csv"
+        target.parent.mkdir(exist_ok=True)
+        atomic_write(target, csv)
+        atomic_write(sidecar_path(target), meta)
+    atomic_write(out / "cases" / f"{row['case']}.json", (json.dumps(row, allow_nan=True) + "\n").encode())
+    return row
 
 
 def lockstep_key(study: Study, overrides: dict):
@@ -293,17 +314,24 @@ def lockstep_key(study: Study, overrides: dict):
     return (s.step, s.stop_time, config.n_error_sets, config.n_error_rate_sets)
 
 
-def plan_chunks(study: Study, cases: list[dict], workers: int, chunk: int | None = None) -> list[list[dict]]:
-    """Cases grouped by lockstep key and cut into chunks. With `chunk` None, one chunk per worker, at most 128
-    cases: a batch's cost per step is mostly fixed (tens of NumPy calls), so larger chunks run faster per case,
-    and 128 bounds a worker's memory (a chunk holds its rows, about 2 MB per case of 15 s, until its rows are
-    reduced to metrics)."""
+TASKS_PER_WORKER = 4  # chunks per worker: enough to balance uneven cases and to resume finely, few enough to be cheap
+MAX_CHUNK = 1024  # cases per task at the most
+MAX_CHUNK_WITH_RUNS = 16  # with --save-runs a task's answer carries its runs' CSVs, about 3 MB each
+
+
+def plan_chunks(study: Study, cases: list[dict], workers: int, chunk: int | None = None,
+                save_runs: bool = False) -> list[list[dict]]:
+    """Cases grouped by lockstep key and cut into chunks, one task each. With `chunk` None, about
+    TASKS_PER_WORKER chunks per worker (a chunk runs its cases `cosim.batch.BATCH_RUNS` at a time, so its
+    size bounds neither a worker's memory nor the client's); with --save-runs at most MAX_CHUNK_WITH_RUNS cases."""
     groups: dict = {}
     alone = []
     for c in cases:
         key = lockstep_key(study, c)
         (alone.append([c]) if key is None else groups.setdefault(key, []).append(c))
-    size = chunk or max(1, min(128, math.ceil(len(cases) / max(1, workers))))
+    size = chunk or max(1, min(MAX_CHUNK, math.ceil(len(cases) / (max(1, workers) * TASKS_PER_WORKER))))
+    if save_runs:
+        size = min(size, MAX_CHUNK_WITH_RUNS)
     chunks = [g[k:k + size] for g in groups.values() for k in range(0, len(g), size)]
     return chunks + alone
 
@@ -414,74 +442,78 @@ def sweep_figure(rows: list[dict], study: Study):
 
 
 def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, workers: int | None = None,
-              save_runs: bool = False, stream=None, chunk: int | None = None) -> dict:
-    """Run every case not done yet on Dask, in lockstep chunks; then write metrics.csv, metrics.parquet, figure.png."""
+              save_runs: bool = False, stream=None, chunk: int | None = None, security=None) -> dict:
+    """Run every case not done yet on Dask, in lockstep chunks; then write metrics.csv, metrics.parquet, figure.png.
+
+    The client owns every output: workers get the study as data and the FMU as bytes, and send back each
+    chunk's rows (and runs, with `save_runs`); the client writes DIR/cases/<id>.json as each chunk arrives,
+    so a worker needs no view of the client's files and a rerun resumes by case id.
+    """
     import sys
 
     import pandas as pd
-    from dask.distributed import Client, LocalCluster, as_completed
 
     from ..results import atomic_write
-    from .processes import children_deaf_to_ctrl_c
     from .progress import Progress
 
     stream = stream or sys.stderr
     out = Path(out_dir)
-    (out / "cases").mkdir(parents=True, exist_ok=True)
     done = {p.stem for p in (out / "cases").glob("*.json") if _readable_case(p)}
     todo = [c for c in study.cases if case_id(c) not in done]
     summary = f"{len(study.cases)} cases, {len(study.cases) - len(todo)} already done, {len(todo)} to run"
     if not todo:
         print(summary, file=stream)
-    fmu_bytes = Path(fmu_path).read_bytes()
-    cluster = client = None
     interrupted = False
     if todo:
+        import shutil
+
+        from ..plant_fmu import check_fmu
+        from . import cluster as clusters
+
+        # the right kind of FMU, checked here once: a controller FMU or a foreign one would fail every case
+        shutil.rmtree(check_fmu(fmu_path, study.mode)[1], ignore_errors=True)
+        fmu_bytes = Path(fmu_path).read_bytes()
+        client = local = None
+        quiet = contextlib.ExitStack()
         try:
-            if scheduler:
-                try:
-                    client = Client(scheduler, timeout=10)
-                except (OSError, TimeoutError, ValueError) as exc:
-                    raise ConfigurationError(f"--scheduler: cannot reach {scheduler} within 10 s ({type(exc).__name__}: "
-                                             f"{str(exc).splitlines()[0] if str(exc) else 'no answer'}); start one "
-                                             "with 'dask scheduler', or leave --scheduler out for a LocalCluster") from None
-            else:
-                with children_deaf_to_ctrl_c():  # the cluster's loop thread starts the workers, restarted ones too
-                    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                           processes=True, dashboard_address=None)
-                client = Client(cluster)
-            print(summary, file=stream)  # after the cluster answered: an unreachable one is one line of error
+            quiet.enter_context(clusters.quiet_dask_logs())
+            client, local = clusters.connect(scheduler, workers, security, stream)
+            clusters.check_workers(client)
+            # only now, with a cluster that can run the cases: an unreachable one leaves nothing behind
+            print(summary, file=stream)
+            (out / "cases").mkdir(parents=True, exist_ok=True)
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
-            chunks = plan_chunks(study, todo, n_workers, chunk)
-            shared = client.scatter(fmu_bytes, broadcast=True)
+            chunks = plan_chunks(study, todo, n_workers, chunk, save_runs)
+            shared = client.scatter(fmu_bytes, broadcast=True)  # once per worker, not once per task
             # each task carries the study without its case list: n tasks x n cases would grow with n squared
             light = Study(study.path, study.base_data, study.base_name, study.base_source, study.controller,
                           study.mode, [], study.grid_axes)
-            futures = {}
+            label = str(fmu_path)
+            futures = []
             for part in chunks:
                 key = f"chunk-{case_id({'cases': [case_id(c) for c in part]})}"
-                if len(part) == 1 and lockstep_key(study, part[0]) is None:
-                    futures[client.submit(run_case, light, part[0], shared, str(out), save_runs, key=key,
-                                          pure=False)] = 1
-                else:
-                    futures[client.submit(run_chunk, light, part, shared, str(out), save_runs, key=key,
-                                          pure=False)] = len(part)
+                task = run_case if len(part) == 1 and lockstep_key(study, part[0]) is None else run_chunk
+                arguments = (light, part[0] if task is run_case else part, shared, label, save_runs)
+                futures.append(client.submit(task, *arguments, key=key, pure=False))
             with Progress(len(todo), "sweep", stream=stream) as progress:
                 try:
-                    for future in as_completed(futures):
-                        rows = future.result()
-                        rows = rows if isinstance(rows, list) else [rows]
+                    for future, outcomes in clusters.results(futures):
+                        future.release()  # the chunk's answer is written: let the cluster forget it
+                        rows = [_store(out, outcome) for outcome in outcomes]
                         progress.update(len(rows), failed=sum(bool(r.get("failed")) for r in rows))
                 except KeyboardInterrupt:
                     interrupted = True
-                    client.cancel(list(futures))
+                    client.cancel(futures)
         except KeyboardInterrupt:  # while the cluster starts or stops: what is stored stays, a rerun resumes
             interrupted = True
         finally:
             try:
-                _shut_down(client, cluster)
+                _shut_down(client, local)
             except KeyboardInterrupt:
                 interrupted = True
+            finally:
+                quiet.close()
+    (out / "cases").mkdir(parents=True, exist_ok=True)
     rows = [json.loads(p.read_text()) for p in sorted((out / "cases").glob("*.json")) if _readable_case(p)]
     wanted = {case_id(c) for c in study.cases}
     rows = [r for r in rows if r["case"] in wanted]
@@ -504,26 +536,18 @@ def _quiet_distributed_logs():
 
 
 def _shut_down(client, cluster) -> None:
-    """Close the client, and the LocalCluster if this sweep started it, without Dask's shutdown chatter:
-    what went wrong during the sweep is in the case files, and a remote cluster's workers are left as they are."""
-    import logging
-
+    """Close the client, and the LocalCluster if this sweep started it (its workers quieted first: a heartbeat
+    may race the closing scheduler and log a traceback); a remote cluster's workers are left as they are."""
     if client is None:
         return
-    log = logging.getLogger("distributed")
-    level = log.level
-    try:
-        if cluster is not None:
-            log.setLevel(logging.CRITICAL + 1)
-            try:
-                client.run(_quiet_distributed_logs, on_error="ignore")
-            except Exception:  # a worker already gone: nothing of it to quiet
-                pass
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    finally:
-        log.setLevel(level)
+    if cluster is not None:
+        try:
+            client.run(_quiet_distributed_logs, on_error="ignore")
+        except Exception:  # a worker already gone: nothing of it to quiet
+            pass
+    client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def _readable_case(path: Path) -> bool:

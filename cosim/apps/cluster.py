@@ -1,0 +1,170 @@
+"""The Dask cluster a sweep runs on: a LocalCluster on loopback, or a scheduler the user started elsewhere.
+
+A remote cluster's workers share nothing with the client but the scheduler's connection: the
+sweep sends them the study as data and the FMU as bytes, and they answer with results. What this
+module checks before any case is sent: the scheduler answers (one line if not), every worker
+imports this package at this client's version and sources (one line naming the worker if not),
+and a plain-TCP scheduler on an address others can reach is used with a one-line warning.
+TLS (`tls://` addresses) takes Dask's own security settings: `--tls-ca-file`, `--tls-cert` and
+`--tls-key`, or Dask's configuration (distributed.comm.tls.*) where those are not given.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import ipaddress
+import os
+from importlib import resources
+
+from ..errors import ConfigurationError, RunFailed
+
+__all__ = ["check_workers", "connect", "package_identity", "quiet_dask_logs", "results", "security_from"]
+
+CONNECT_TIMEOUT_S = 10
+_PACKAGES = ("plant_model", "controller", "fmu", "cosim")
+
+
+def package_identity() -> tuple[str, str]:
+    """(version, a digest of the package's Python and C sources): what a worker must share with the client."""
+    from cosim import __version__
+
+    h = hashlib.sha256()
+    for package in _PACKAGES:
+        root = resources.files(package)
+        for folder in (root, root.joinpath("c"), root.joinpath("apps")):
+            if not folder.is_dir():
+                continue
+            for entry in sorted(folder.iterdir(), key=lambda p: p.name):
+                if entry.name.endswith((".py", ".c", ".h")):
+                    h.update(f"{package}/{entry.name}\0".encode() + entry.read_bytes())
+    return __version__, h.hexdigest()[:16]
+
+
+def security_from(ca_file: str | None, cert: str | None, key: str | None):
+    """A Dask Security for a tls:// scheduler from the three files, or None to take Dask's configuration."""
+    given = {"--tls-ca-file": ca_file, "--tls-cert": cert, "--tls-key": key}
+    if not any(given.values()):
+        return None
+    missing = [name for name, value in given.items() if not value]
+    if missing:
+        raise ConfigurationError(f"{', '.join(missing)}: missing; allowed: all three of --tls-ca-file, --tls-cert "
+                                 "and --tls-key, or none (then Dask's configuration distributed.comm.tls.*)")
+    for name, value in given.items():
+        if not os.path.isfile(value):
+            raise ConfigurationError(f"{name}: {value}: no such file")
+    from distributed import Security
+
+    return Security(tls_ca_file=ca_file, tls_client_cert=cert, tls_client_key=key, require_encryption=True)
+
+
+def _host(address: str) -> str:
+    rest = address.split("://", 1)[-1]
+    return rest.rsplit(":", 1)[0].strip("[]")
+
+
+def _is_loopback(host: str) -> bool:
+    if host in ("localhost", ""):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def connect(scheduler: str | None, workers: int | None, security, stream):
+    """(client, local cluster or None): a LocalCluster on 127.0.0.1 with `workers` processes, or a client of
+    the given scheduler. An unreachable or refusing scheduler is one ConfigurationError line."""
+    from dask.distributed import Client, LocalCluster
+
+    from .processes import children_deaf_to_ctrl_c
+
+    if not scheduler:
+        with children_deaf_to_ctrl_c():  # the cluster's loop thread starts the workers, restarted ones too
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None)
+        return Client(cluster), cluster
+    protocol = scheduler.split("://", 1)[0] if "://" in scheduler else "tcp"
+    if protocol not in ("tcp", "tls"):
+        raise ConfigurationError(f"--scheduler: {scheduler!r} has protocol {protocol!r}; allowed: tcp://HOST:PORT or "
+                                 "tls://HOST:PORT")
+    if protocol == "tcp" and security is not None:
+        raise ConfigurationError("--tls-ca-file/--tls-cert/--tls-key: given for a tcp:// scheduler; allowed: with a "
+                                 "tls:// scheduler only")
+    if protocol == "tcp" and not _is_loopback(_host(scheduler)):
+        print(f"spherebot: warning: {scheduler} is plain TCP on an address others may reach: anyone who reaches it "
+              "can run code on its workers; use tls:// (see the README)", file=stream)
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, security=security)
+    except Exception as exc:  # OSError, TimeoutError, ValueError, ssl errors: all mean "not this scheduler"
+        detail = str(exc).splitlines()[0] if str(exc) else "no answer"
+        hint = ("; is it a tls:// scheduler, and are the CA, certificate and key its own?" if protocol == "tls"
+                else "; start one with 'dask scheduler', or leave --scheduler out for a LocalCluster")
+        raise ConfigurationError(f"--scheduler: cannot reach {scheduler} within {CONNECT_TIMEOUT_S} s "
+                                 f"({type(exc).__name__}: {detail}){hint}") from None
+    return client, None
+
+
+def _identity_on_worker():
+    return package_identity()
+
+
+def check_workers(client) -> None:
+    """Every worker imports this package with the client's version and sources, or one line names the first
+    that does not: its cases would fail there (or compute something else)."""
+    wanted = package_identity()
+    try:
+        answers = client.run(_identity_on_worker, on_error="return")
+    except Exception as exc:
+        raise RunFailed(f"--scheduler: the workers could not be asked for their spherebot-cosim ({exc})") from None
+    if not answers:
+        raise ConfigurationError("--scheduler: the cluster has no workers; start some with 'dask worker ADDRESS'")
+    for worker, answer in sorted(answers.items()):
+        if isinstance(answer, BaseException):
+            raise ConfigurationError(f"--scheduler: worker {worker} cannot run spherebot-cosim ({type(answer).__name__}: "
+                                     f"{answer}); install it there: pip install spherebot-cosim=={wanted[0]}")
+        if tuple(answer) != wanted:
+            raise ConfigurationError(f"--scheduler: worker {worker} has spherebot-cosim {answer[0]} (sources "
+                                     f"{answer[1]}), this client {wanted[0]} (sources {wanted[1]}); install the "
+                                     "client's version on every worker")
+
+
+def results(futures):
+    """(future, its result) as each completes; a scheduler that goes away ends the sweep with RunFailed (what is
+    stored stays, and a rerun resumes). A task's own exception is raised as it is."""
+    from dask.distributed import as_completed
+    from distributed.client import FutureCancelledError
+    from distributed.comm.core import CommClosedError
+
+    def gone(exc):
+        return RunFailed(f"the Dask scheduler went away mid-sweep ({type(exc).__name__}); what finished is kept: run "
+                         "the same command again to resume")
+
+    try:
+        for future in as_completed(futures):
+            yield future, future.result()
+    except FutureCancelledError as exc:
+        if "connection" in str(exc) or "lost" in str(exc):
+            raise gone(exc) from None
+        raise
+    except (CommClosedError, OSError, TimeoutError) as exc:
+        raise gone(exc) from None
+
+
+@contextlib.contextmanager
+def quiet_dask_logs():
+    """Dask's own log lines (reconnect attempts and their tracebacks) off the terminal while a sweep runs: what
+    goes wrong is said in one line by the sweep, and each case's error is in its row."""
+    import logging
+
+    import distributed  # noqa: F401  (its import configures its loggers, some with levels of their own)
+
+    names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
+    saved = {name: logging.getLogger(name).level for name in names}
+    for name in names:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for name, level in saved.items():
+            logging.getLogger(name).setLevel(level)
