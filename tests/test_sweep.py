@@ -226,3 +226,30 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere():
         for _ in range(5):
             progress.update(1)
     assert "5/5" in tty.getvalue() and "\r" in tty.getvalue()  # tqdm redraws one line
+
+
+def test_the_default_cluster_listens_on_loopback_only():
+    import io
+
+    from cosim.apps.cluster import connect
+
+    client, cluster = connect(None, 1, None, io.StringIO())
+    try:
+        addresses = [cluster.scheduler_address, *client.scheduler_info()["workers"]]
+        assert all(a.startswith("tcp://127.0.0.1:") for a in addresses), addresses
+    finally:
+        client.close()
+        cluster.close()
+
+
+@pytest.mark.parametrize("address, warned", [("tcp://127.0.0.1:8786", False), ("tcp://localhost:8786", False),
+                                             ("tcp://[::1]:8786", False), ("tls://10.1.2.3:8786", False),
+                                             ("tcp://10.1.2.3:8786", True), ("scheduler.lab:8786", True)])
+def test_a_plain_tcp_scheduler_off_loopback_is_warned_about(address, warned):
+    """Judged from the address alone: nothing is sent to it."""
+    from cosim.apps.cluster import plain_tcp_warning
+
+    warning = plain_tcp_warning(address)
+    assert (warning is not None) == warned
+    if warned:
+        assert "\n" not in warning and "anyone who reaches it can run code" in warning

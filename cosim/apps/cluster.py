@@ -19,7 +19,7 @@ from importlib import resources
 
 from ..errors import ConfigurationError, RunFailed
 
-__all__ = ["check_workers", "connect", "package_identity", "quiet_dask_logs", "results", "security_from"]
+__all__ = ["check_workers", "connect", "package_identity", "plain_tcp_warning", "quiet_dask_logs", "results", "security_from"]
 
 CONNECT_TIMEOUT_S = 10
 _PACKAGES = ("plant_model", "controller", "fmu", "cosim")
@@ -72,6 +72,15 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def plain_tcp_warning(address: str) -> str | None:
+    """The one-line warning for a plain-TCP scheduler on an address others may reach, else None."""
+    protocol = address.split("://", 1)[0] if "://" in address else "tcp"
+    if protocol != "tcp" or _is_loopback(_host(address)):
+        return None
+    return (f"spherebot: warning: {address} is plain TCP on an address others may reach: anyone who reaches it can "
+            "run code on its workers; use tls:// (see the README)")
+
+
 def connect(scheduler: str | None, workers: int | None, security, stream):
     """(client, local cluster or None): a LocalCluster on 127.0.0.1 with `workers` processes, or a client of
     the given scheduler. An unreachable or refusing scheduler is one ConfigurationError line."""
@@ -91,9 +100,9 @@ def connect(scheduler: str | None, workers: int | None, security, stream):
     if protocol == "tcp" and security is not None:
         raise ConfigurationError("--tls-ca-file/--tls-cert/--tls-key: given for a tcp:// scheduler; allowed: with a "
                                  "tls:// scheduler only")
-    if protocol == "tcp" and not _is_loopback(_host(scheduler)):
-        print(f"spherebot: warning: {scheduler} is plain TCP on an address others may reach: anyone who reaches it "
-              "can run code on its workers; use tls:// (see the README)", file=stream)
+    warning = plain_tcp_warning(scheduler)
+    if warning:
+        print(warning, file=stream)
     try:
         client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, security=security)
     except Exception as exc:  # OSError, TimeoutError, ValueError, ssl errors: all mean "not this scheduler"
