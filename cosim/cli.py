@@ -655,10 +655,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(handler=_cmd_plot)
 
     bench = sub.add_parser("bench", help="measure where a paper run's time goes (table with ratios)")
-    bench.add_argument("--repeats", type=int, default=3, metavar="N", help="best of N for each row (default 3)")
+    bench.add_argument("--repeats", type=int, default=5, metavar="N",
+                       help="interleaved rounds, the order rotated each round; medians and spread (default 5)")
     bench.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
     bench.add_argument("--sweep-cases", type=int, default=0, metavar="N",
-                       help="also time a sweep of N noisy cases with its peak memory (e.g. 10000; minutes)")
+                       help="the sweep row with N noisy cases instead of 128, against one batch process of the same "
+                            "cases (e.g. 1024; 10000 takes many minutes a round)")
     bench.set_defaults(handler=_cmd_bench)
     return parser
 

@@ -1,15 +1,20 @@
-"""`spherebot bench`: where a paper run's time goes, measured side by side in one process.
+"""`spherebot bench`: where a paper run's time goes, measured side by side in one run.
 
-Rows, all on the nominal scenario with PID + FNN (15,001 sampling instants):
-(a) the ME master (RK4 in Python over the FMU's derivatives), (b) the CS master (the
-FMU's doStep), (c) the controller step alone, (d) an in-process loop over the CasADi
-ODE Function (no FMU), (e) a compiled lower bound: plant and controller generated to C
-by CasADi and looped in C, (f) the plain NumPy loop of cosim/numpy_baseline.py; then
-(g) a batch of 128 runs stepped in lockstep, per run; then whole processes:
-`spherebot simulate` and the NumPy script, the start-up of `spherebot simulate` (a
-one-step scenario), the hand-written FMPy loop (cosim/apps/fmpy_loop.py), a sweep of 128
-noisy cases on a LocalCluster against one batch of the same cases, and with --sweep-cases N
-a sweep of N cases with its wall time and peak memory.
+Rows, all on the nominal scenario with PID + FNN (15,000 plant steps; every row is divided by
+them): (a) the ME master (RK4 in Python over the FMU's derivatives), (b) the CS master (the
+FMU's doStep), (b2, b3) with the compiled controller and the controller FMU, (c) the
+controller step alone, (d) an in-process loop over the CasADi ODE Function (no FMU), (e) a
+compiled lower bound: plant and controller generated to C by CasADi and looped in C, (f) the
+plain NumPy loop of cosim/numpy_baseline.py, (g) a batch of 128 runs in the compiled lockstep
+loop, per run; then whole processes: `spherebot simulate` three ways, the NumPy script and the
+hand-written FMPy loop (both writing their rows as a user's script would), the start-up of
+`spherebot simulate` (a one-step scenario), a sweep of 128 (or --sweep-cases N) noisy cases on
+a LocalCluster against one process running the same cases in lockstep batches.
+
+Every row runs once per round, the order rotated from round to round, and every ratio is the
+median of the per-round ratios (with their spread): these machines are shared and their load
+drifts over minutes, so blocks timed apart are not comparable. The load average is printed
+before and after.
 """
 
 from __future__ import annotations
@@ -69,15 +74,6 @@ def _sweep_process(draws: int, fmu_path, workers: int = 2) -> tuple[float, float
         if proc.returncode != 0:
             raise RuntimeError(f"the sweep failed: {err.strip().splitlines()[-1:]}")
     return wall, peak[0] / 2**20
-
-
-def _best(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - start)
-    return min(times), value
 
 
 def _controller_alone(steps):
@@ -261,135 +257,216 @@ def _compiled_lower_bound(steps):
     return go, tmp
 
 
-def _process(cmd, repeats, env=None):
-    times = []
-    for _ in range(repeats):
+BATCH_PROCESS = """
+import sys
+from pathlib import Path
+from cosim.apps.sweep import _case_row, case_id, case_scenario, load_study
+from cosim.batch import run_batches
+study = load_study(sys.argv[1])
+scenarios = [case_scenario(study, c) for c in study.cases]
+rows = [_case_row(study, case_id(c), c, r) for c, r in zip(study.cases, run_batches(scenarios, study.controller,
+                                                                                   sys.argv[2]))]
+print(len(rows))
+"""  # one process running the study's cases in lockstep batches and reducing them to metrics, as a sweep's worker
+
+
+def _timed_process(cmd, env=None):
+    def go():
         start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, env=env)
-        times.append(time.perf_counter() - start)
-    return min(times)
+        return time.perf_counter() - start
+
+    return go
+
+
+def _timed(fn):
+    def go():
+        start = time.perf_counter()
+        fn()
+        return time.perf_counter() - start
+
+    return go
+
+
+def interleaved(tasks: dict, rounds: int) -> dict[str, list[float]]:
+    """Every task once per round, the order rotated from round to round (so no task always runs first, or after
+    the same neighbour, while the machine's load drifts): name -> its seconds, one per round."""
+    names = list(tasks)
+    times = {name: [] for name in names}
+    for r in range(rounds):
+        shift = r % len(names)
+        for name in names[shift:] + names[:shift]:
+            times[name].append(tasks[name]())
+    return times
+
+
+def _median(values):
+    v = sorted(values)
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+
+def paired_ratio(times: dict, a: str, b: str) -> tuple[float, float, float]:
+    """(median, min, max) over the rounds of a's time / b's time in the same round."""
+    ratios = [x / y for x, y in zip(times[a], times[b])]
+    return _median(ratios), min(ratios), max(ratios)
+
+
+def _load() -> str:
+    try:
+        one, five, _ = os.getloadavg()
+        return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} cores"
+    except OSError:
+        return "load average unknown"
 
 
 def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: int = 0) -> dict:
-    """Measure every row, print the table with ratios, and return the numbers (seconds and us/step)."""
-    from cosim.master import run
-    from cosim.scenario import load_scenario
-
-    scenario = load_scenario("nominal")
-    steps = scenario.steps + 1
-    rows = {}
-    t, me = _best(lambda: run(scenario, "pid-fnn", fmu_path, "me"), repeats)
-    rows["(a) ME master, RK4 over the FMU"] = t / steps
-    t, cs = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs"), repeats)
-    rows["(b) CS master, fmi2DoStep"] = t / steps
-    run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True)  # built once, outside the timing
-    t, _ = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True), repeats)
-    rows["(b2) CS master with the compiled controller (--compiled-controller)"] = t / steps
-    from fmu import build_fmu
-    from fmu.controller_model import controller_model
-
-    controller_fmu = build_fmu(model=controller_model())  # built once, outside the timing
-    t, _ = _best(lambda: run(scenario, "pid-fnn", fmu_path, "cs", controller_fmu=controller_fmu), repeats)
-    rows["(b3) CS master with the controller FMU (--controller-fmu)"] = t / steps
-    t, _ = _best(_controller_alone(steps), repeats)
-    rows["(c) controller step alone"] = t / steps
-    t, _ = _best(_numpy_controller_alone(steps), 1)
-    rows["(c2) the same controller on NumPy arrays"] = t / steps
-    t, casadi_omega = _best(_casadi_loop(steps), 1)
-    rows["(d) loop over the CasADi ODE Function"] = t / steps
-    go, tmp = _compiled_lower_bound(steps)
-    try:
-        best = min(go() for _ in range(repeats))
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    rows["(e) compiled lower bound (CasADi C, looped in C)"] = best[0] / steps
+    """Measure every row in `repeats` interleaved, order-rotated rounds; print medians, spreads and ratios."""
     import dataclasses
 
     from cosim.batch import run_batch
+    from cosim.master import run
+    from cosim.scenario import load_scenario
+    from fmu import build_fmu
+    from fmu.controller_model import controller_model
 
+    scenario = load_scenario("nominal")
+    steps = scenario.steps  # plant steps of a run (15,000); its controller steps once more, at the end
+    load_before = _load()
+    controller_fmu = build_fmu(model=controller_model())  # built once, outside the timing
+    run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True)  # likewise the compiled step
     batch_size = 128
     batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
-    t, _ = _best(lambda: run_batch(batch, "pid-fnn", fmu_path), repeats)
-    rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"] = t / steps / batch_size
-    numpy_process = _process([sys.executable, *NUMPY_LOOP], repeats)
-    numpy_loop_time = min(float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True, text=True,
-                                               check=True).stdout.split(",")[-1].split()[0]) for _ in range(repeats))
-    fmpy_process = _process([sys.executable, *FMPY_LOOP, str(fmu_path)], repeats)
-    # the sweep against one batch of the same 128 noisy cases in this process
-    from cosim.apps.sweep import case_scenario, load_study
+    run_batch(batch[:2], "pid-fnn", fmu_path)  # and the batch's closed loop
+    go_compiled, tmp = _compiled_lower_bound(steps)
+    results = {}
 
-    with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "study.toml").write_text(SWEEP_STUDY.format(draws=128))
-        study = load_study(Path(d) / "study.toml")
-        noisy = [case_scenario(study, c) for c in study.cases]
-    one_batch, _ = _best(lambda: run_batch(noisy, "pid-fnn", fmu_path), 1)
-    try:  # the sweep rows need the 'sweep' extra (Dask, and psutil with it)
-        import distributed  # noqa: F401
-        import psutil  # noqa: F401
+    def keep(name, fn):
+        def go():
+            start = time.perf_counter()
+            results[name] = fn()
+            return time.perf_counter() - start
 
-        sweep_128, sweep_128_memory = _sweep_process(128, fmu_path)
-        big = _sweep_process(sweep_cases, fmu_path) if sweep_cases else None
-    except ImportError:
-        sweep_128 = sweep_128_memory = big = None
-    rows["(f) plain NumPy loop"] = numpy_loop_time / steps
+        return go
 
-    env = dict(os.environ)
+    per_step = {
+        "(a) ME master, RK4 over the FMU": keep("me", lambda: run(scenario, "pid-fnn", fmu_path, "me")),
+        "(b) CS master, fmi2DoStep": keep("cs", lambda: run(scenario, "pid-fnn", fmu_path, "cs")),
+        "(b2) CS master with the compiled controller (--compiled-controller)":
+            _timed(lambda: run(scenario, "pid-fnn", fmu_path, "cs", compiled_controller=True)),
+        "(b3) CS master with the controller FMU (--controller-fmu)":
+            _timed(lambda: run(scenario, "pid-fnn", fmu_path, "cs", controller_fmu=controller_fmu)),
+        "(c) controller step alone": _timed(_controller_alone(steps)),
+        "(c2) the same controller on NumPy arrays": _timed(_numpy_controller_alone(steps)),
+        "(d) loop over the CasADi ODE Function": keep("casadi", _casadi_loop(steps)),
+        "(e) compiled lower bound (CasADi C, looped in C)": lambda: go_compiled()[0],
+        f"(g) batch of {batch_size} runs in lockstep (CS), per run": lambda: _timed(
+            lambda: run_batch(batch, "pid-fnn", fmu_path))() / batch_size,
+        "(f) plain NumPy loop": lambda: float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True,
+                                                             text=True, check=True).stdout.split(",")[-1].split()[0]),
+    }
+    try:
+        step_times = interleaved(per_step, repeats)
+        results["compiled"] = go_compiled()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run.csv"
         simulate = [sys.executable, "-m", "cosim.cli", "simulate", "--scenario", "nominal", "--controller", "pid-fnn",
                     "--out", str(out), "--fmu", str(fmu_path)]
-        simulate_process = _process(simulate, repeats, env)
-        compiled_process = _process(simulate + ["--compiled-controller"], repeats, env)
-        fmu_controller_process = _process(simulate + ["--controller-fmu", str(controller_fmu)], repeats, env)
         one_step = Path(d) / "one.toml"
         one_step.write_text("[simulation]\nstop_time = 0.001\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n")
-        startup = _process([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", str(one_step), "--controller",
-                            "pid-fnn", "--out", str(out), "--fmu", str(fmu_path)], repeats, env)
-    numpy_us = rows["(f) plain NumPy loop"]
-    print(f"spherebot bench: nominal scenario, PID + FNN, {steps} sampling instants; best of {repeats}", file=stream)
-    print("", file=stream)
-    print("| what | us per step | vs NumPy loop (f) |", file=stream)
-    print("| --- | --- | --- |", file=stream)
-    for name, seconds in rows.items():
-        print(f"| {name} | {seconds * 1e6:.2f} | {seconds / numpy_us:.3f} |", file=stream)
-    faster = min(rows["(a) ME master, RK4 over the FMU"], rows["(b) CS master, fmi2DoStep"])
-    overhead = faster - rows["(e) compiled lower bound (CasADi C, looped in C)"]
-    print("", file=stream)
-    print("| whole process | seconds | ratio |", file=stream)
-    print("| --- | --- | --- |", file=stream)
-    print(f"| `spherebot simulate --scenario nominal --controller pid-fnn` | {simulate_process:.3f} | "
-          f"{simulate_process / numpy_process:.3f} of the NumPy process |", file=stream)
-    print(f"| the same with `--compiled-controller` | {compiled_process:.3f} | {compiled_process / numpy_process:.3f} "
-          f"of the NumPy process, {compiled_process / fmpy_process:.3f} of the FMPy loop |", file=stream)
-    print(f"| the same with `--controller-fmu FNNController.fmu` | {fmu_controller_process:.3f} | "
-          f"{fmu_controller_process / numpy_process:.3f} of the NumPy process, "
-          f"{fmu_controller_process / fmpy_process:.3f} of the FMPy loop |", file=stream)
-    print(f"| `python -m cosim.apps.numpy_baseline` | {numpy_process:.3f} | 1 |", file=stream)
-    print(f"| start-up of `spherebot simulate` (one-step scenario) | {startup:.3f} | "
-          f"{startup / simulate_process:.3f} of a paper run |", file=stream)
-    print(f"| `python -m cosim.apps.fmpy_loop` (hand-written FMPy loop, NumPy controller) | {fmpy_process:.3f} | "
-          f"simulate is {simulate_process / fmpy_process:.3f} of it |", file=stream)
-    if sweep_128 is None:
-        print("| `spherebot sweep` rows | - | need the 'sweep' extra: pip install 'spherebot-cosim[sweep]' |",
-              file=stream)
+        study = Path(d) / "study.toml"
+        study.write_text(SWEEP_STUDY.format(draws=sweep_cases or 128))
+        processes = {
+            "simulate": _timed_process(simulate),
+            "simulate --compiled-controller": _timed_process(simulate + ["--compiled-controller"]),
+            "simulate --controller-fmu": _timed_process(simulate + ["--controller-fmu", str(controller_fmu)]),
+            "numpy": _timed_process([sys.executable, *NUMPY_LOOP, "--out", str(Path(d) / "numpy.csv")]),
+            "fmpy": _timed_process([sys.executable, *FMPY_LOOP, str(fmu_path), "--out", str(Path(d) / "fmpy.csv")]),
+            "start-up": _timed_process([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", str(one_step),
+                                        "--controller", "pid-fnn", "--out", str(out), "--fmu", str(fmu_path)]),
+        }
+        sweeps = {}
+        try:  # the sweep rows need the 'sweep' extra (Dask, and psutil with it)
+            import distributed  # noqa: F401
+            import psutil  # noqa: F401
+
+            def sweep():
+                wall, memory = _sweep_process(sweep_cases or 128, fmu_path)
+                results.setdefault("sweep_memory", []).append(memory)
+                return wall
+
+            sweeps = {"sweep": sweep, "batch process": _timed_process([sys.executable, "-c", BATCH_PROCESS,
+                                                                        str(study), str(fmu_path)])}
+        except ImportError:
+            pass
+        process_times = interleaved({**processes, **sweeps}, repeats)
+    load_after = _load()
+    return _report(stream, step_times, process_times, results, steps, batch_size, repeats, sweep_cases or 128,
+                   (load_before, load_after))
+
+
+def _report(stream, step_times, process_times, results, steps, batch_size, repeats, sweep_cases, loads) -> dict:
+    def line(text=""):
+        print(text, file=stream)
+
+    numpy_name = "(f) plain NumPy loop"
+    line(f"spherebot bench: nominal scenario, PID + FNN, {steps} steps a run; {repeats} interleaved rounds, the "
+         "order rotated each round; medians [min-max]")
+    line(f"before: {loads[0]}; after: {loads[1]}")
+    line()
+    line("| what | us per step | vs NumPy loop (f), paired per round |")
+    line("| --- | --- | --- |")
+    for name, seconds in step_times.items():
+        us = [t / steps * 1e6 for t in seconds]
+        ratio = paired_ratio(step_times, name, numpy_name)
+        line(f"| {name} | {_median(us):.2f} [{min(us):.2f}-{max(us):.2f}] | {ratio[0]:.4f} [{ratio[1]:.4f}-"
+             f"{ratio[2]:.4f}] |")
+    batch_name = f"(g) batch of {batch_size} runs in lockstep (CS), per run"
+    compiled_name = "(e) compiled lower bound (CasADi C, looped in C)"
+    vs_compiled = paired_ratio(step_times, batch_name, compiled_name)
+    vs_single = paired_ratio(step_times, "(b) CS master, fmi2DoStep", batch_name)
+    line()
+    line(f"batch per run-step: {vs_compiled[0]:.2f} x the compiled lower bound [{vs_compiled[1]:.2f}-"
+         f"{vs_compiled[2]:.2f}]; throughput {vs_single[0]:.1f} x a single CS run's [{vs_single[1]:.1f}-"
+         f"{vs_single[2]:.1f}]")
+    line()
+    line("| whole process | seconds | ratio, paired per round |")
+    line("| --- | --- | --- |")
+
+    def seconds(name):
+        v = process_times[name]
+        return f"{_median(v):.3f} [{min(v):.3f}-{max(v):.3f}]"
+
+    def ratio(a, b):
+        r = paired_ratio(process_times, a, b)
+        return f"{r[0]:.3f} [{r[1]:.3f}-{r[2]:.3f}]"
+
+    rows = [("`spherebot simulate --scenario nominal --controller pid-fnn`", "simulate"),
+            ("the same with `--compiled-controller`", "simulate --compiled-controller"),
+            ("the same with `--controller-fmu FNNController.fmu`", "simulate --controller-fmu")]
+    for label, name in rows:
+        line(f"| {label} | {seconds(name)} | {ratio(name, 'numpy')} of the NumPy process, {ratio(name, 'fmpy')} of "
+             "the FMPy loop |")
+    line(f"| `python -m cosim.apps.numpy_baseline --out FILE` | {seconds('numpy')} | 1 |")
+    line(f"| `python -m cosim.apps.fmpy_loop FMU --out FILE` (hand-written FMPy loop, NumPy controller) | "
+         f"{seconds('fmpy')} | {ratio('fmpy', 'numpy')} of the NumPy process |")
+    line(f"| start-up of `spherebot simulate` (one-step scenario) | {seconds('start-up')} | "
+         f"{ratio('start-up', 'simulate')} of a paper run |")
+    if "sweep" in process_times:
+        memory = max(results["sweep_memory"])
+        line(f"| `spherebot sweep` of {sweep_cases} noisy PID + FNN cases, LocalCluster with 2 workers | "
+             f"{seconds('sweep')} | {ratio('sweep', 'batch process')} of one process running the same cases in "
+             f"lockstep batches; peak {memory:.0f} MiB (all processes) |")
+        line(f"| that one batch process | {seconds('batch process')} | 1 |")
     else:
-        print(f"| `spherebot sweep` of 128 noisy PID + FNN cases, LocalCluster with 2 workers | {sweep_128:.3f} | "
-              f"{sweep_128 / one_batch:.3f} of one run_batch of the same 128 ({one_batch:.3f} s); peak "
-              f"{sweep_128_memory:.0f} MiB |", file=stream)
-    if big:
-        print(f"| `spherebot sweep` of {sweep_cases} noisy PID + FNN cases, 2 workers | {big[0]:.1f} | peak memory "
-              f"{big[1]:.0f} MiB (all processes) |", file=stream)
-    single = rows["(b) CS master, fmi2DoStep"]
-    batched = rows[f"(g) batch of {batch_size} runs in lockstep (CS), per run"]
-    print("", file=stream)
-    print(f"batch throughput: {single / batched:.2f} x the single-run throughput on one core", file=stream)
-    print(f"master + controller overhead in the faster master: {overhead * 1e6:.2f} us per step "
-          f"(faster master minus the compiled closed loop)", file=stream)
-    print(f"final omega: ME {me.rows[-1][2]:.12f}, CS {cs.rows[-1][2]:.12f}, CasADi loop {casadi_omega:.12f}, "
-          f"compiled {best[1]:.12f} rad/s", file=stream)
-    return {"per_step": rows, "batch_speedup": single / batched, "simulate_process": simulate_process,
-            "numpy_process": numpy_process, "fmpy_process": fmpy_process, "sweep_128": sweep_128,
-            "compiled_process": compiled_process,
-            "one_batch_128": one_batch, "sweep_big": big,
-            "startup": startup, "overhead": overhead, "final_omega": (me.rows[-1][2], cs.rows[-1][2], casadi_omega,
-                                                                      best[1])}
+        line("| `spherebot sweep` rows | - | need the 'sweep' extra: pip install 'spherebot-cosim[sweep]' |")
+    me, cs, casadi_omega, compiled = results["me"], results["cs"], results["casadi"], results["compiled"]
+    line()
+    line(f"final omega: ME {me.rows[-1][2]:.12f}, CS {cs.rows[-1][2]:.12f}, CasADi loop {casadi_omega:.12f}, "
+         f"compiled {compiled[1]:.12f} rad/s")
+    return {"per_step": {k: _median(v) / steps for k, v in step_times.items()},
+            "processes": {k: _median(v) for k, v in process_times.items()},
+            "batch_vs_compiled": vs_compiled[0], "batch_speedup": vs_single[0]}
