@@ -117,6 +117,7 @@ def test_smooth_sign():
 JUDGED: list[float] = []  # D_max of the cases the Theorem 1 test judged (see the next test)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None, derandomize=True)  # seeded: the same cases in CI as here
 @given(alpha=st.floats(0.5, 5.0), b_fraction=st.floats(0.0, 0.8), tau_mean=st.floats(-3, 3),
        tau_amp=st.floats(0.05, 2.0), input_amp=st.floats(0.0, 1.0), input_freq=st.floats(0.1, 3.0),

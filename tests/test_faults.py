@@ -194,6 +194,7 @@ seed = 3
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["sweep", "study noise", "reproduce"])
 def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, command):
     """A terminal's Ctrl-C signals the whole process group, worker processes included: exit 130, no

@@ -10,6 +10,8 @@ import pytest
 
 from tests.test_sanitizers import sanitizer_runtime
 
+pytestmark = pytest.mark.slow  # 100,000 random FMI calls under sanitizers
+
 ROOT = Path(__file__).resolve().parent.parent
 CALLS = int(os.environ.get("SPHEREBOT_FUZZ_CALLS", "100000"))  # set higher for a longer run
 SEED = int(os.environ.get("SPHEREBOT_FUZZ_SEED", "2013"))

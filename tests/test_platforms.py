@@ -26,6 +26,8 @@ from fmpy import read_model_description
 from fmu import build_fmu
 from fmu.build import zig_command
 
+pytestmark = pytest.mark.slow  # builds five platforms and runs them under Wine and QEMU
+
 IMPORTERS = {2: Path(__file__).parent / "importer" / "fmi2_importer.c",
              3: Path(__file__).parent / "importer" / "fmi3_importer.c"}
 FOLDERS = {2: {"linux64": "linux64", "win64": "win64", "aarch64-linux": "aarch64-linux"},
@@ -146,15 +148,51 @@ def native_output(unpacked, tmp_path_factory):
     return done.stdout
 
 
+def _native(model_name: str, version: int, cache: dict, tmp_path_factory) -> list[str]:
+    """The linux64 importer's output for one model and FMI version, after its version line (built once)."""
+    from fmu.models import model_named
+
+    key = (model_name, version)
+    if key not in cache:
+        fmu = build_fmu(platforms=("linux64", "win64", "aarch64-linux"), fmi_version=version,
+                        model=model_named(model_name))
+        root = tmp_path_factory.mktemp(f"native-fmi{version}-{model_name}")
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(root)
+        name = model_named(model_name).name
+        exe = build_importer(root, "linux64", root, version)
+        done = run_importer("linux64", exe, library_of(root, "linux64", version, name),
+                            read_model_description(str(fmu)).guid)
+        assert done.returncode == 0 and done.stdout.endswith("done\n"), done.stdout + done.stderr
+        cache[key] = done.stdout.splitlines()[1:]
+    return cache[key]
+
+
+_NATIVE: dict = {}
+
+
+@pytest.mark.parametrize("model_name", ["plant", "controller"])
+def test_the_fmi3_build_prints_what_the_fmi2_build_prints(fmu_cache, tmp_path_factory, model_name):
+    """Both builds of one model, run here by their own importers: the same numbers, line for line (this test makes
+    both itself, so it runs whatever else is selected)."""
+    assert _native(model_name, 2, _NATIVE, tmp_path_factory) == _native(model_name, 3, _NATIVE, tmp_path_factory)
+
+
+def test_the_controller_importer_prints_the_python_controller(unpacked, native_output):
+    root, _, version, name = unpacked
+    if name == "SphericalRobot":
+        pytest.skip("the controller's check; the plant's is test_native_output_is_the_fmpy_result")
+    check_controller_reference(native_output, version)
+
+
 def test_native_output_is_the_fmpy_result(unpacked, native_output):
-    """The reference itself is right: its Co-Simulation omega equals what FMPy computes with the same library,
-    and the FMI 3.0 build prints what the FMI 2.0 build prints."""
+    """The reference itself is right: its Co-Simulation omega equals what FMPy computes with the same library."""
     import numpy as np
     from fmpy import simulate_fmu
 
     root, _, version, name = unpacked
     if name != "SphericalRobot":
-        return check_controller_reference(native_output, version)
+        pytest.skip("the plant's check; the controller's is test_the_controller_importer_prints_the_python_controller")
     assert len(native_output.splitlines()) == 107
     # before the damping change at 1.5 s, a plain FMPy run with the same torques gives the same omega
     line = [line for line in native_output.splitlines() if line.startswith("cs step 1500 outputs")][0]
@@ -165,13 +203,6 @@ def test_native_output_is_the_fmpy_result(unpacked, native_output):
     result = simulate_fmu(str(root), fmi_type="CoSimulation", stop_time=1.5, step_size=1e-3, output_interval=1e-3,
                           input=signal, output=["omega"])
     assert omega == pytest.approx(float(result["omega"][-1]), rel=1e-9)
-    NATIVE[version] = native_output.splitlines()[1:]  # after the version line
-    if len(NATIVE) == 2:
-        assert NATIVE[2] == NATIVE[3]
-
-
-NATIVE: dict[int, list[str]] = {}
-NATIVE_CONTROLLER: dict[int, list[str]] = {}
 
 
 def controller_inputs(k: int) -> tuple[float, float]:
@@ -184,7 +215,7 @@ def controller_inputs(k: int) -> tuple[float, float]:
 
 def check_controller_reference(native_output: str, version: int) -> None:
     """The controller importer's numbers are the readable Python controller's, exactly; the state restored is the
-    state saved; FMI 3.0 prints what FMI 2.0 prints."""
+    state saved."""
     from controller import ControllerConfig, make_controller
 
     lines = native_output.splitlines()
@@ -202,9 +233,6 @@ def check_controller_reference(native_output: str, version: int) -> None:
         result = again.step(*controller_inputs(k), 1e-3)
     line = next(line for line in lines if line.startswith("state deserialized step 1001"))
     assert [float(v) for v in line.split()[5:]] == [float(v) for v in result]
-    NATIVE_CONTROLLER[version] = lines[1:]
-    if len(NATIVE_CONTROLLER) == 2:
-        assert NATIVE_CONTROLLER[2] == NATIVE_CONTROLLER[3]
 
 
 @pytest.mark.parametrize("platform", ["win64", "aarch64-linux"])

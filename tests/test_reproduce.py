@@ -107,6 +107,7 @@ def test_report_judges_the_noise_claim_over_seeds_with_intervals(reproduced):
         assert part.endswith("(smaller" if verdict[measure] else "(not smaller"), (label, part)
 
 
+@pytest.mark.slow
 def test_the_actuator_noise_profile_reproduces_all_claims(fmu_path, tmp_path):
     """A reading under which the noise claim holds, with the full claim table, for all four scenarios at once."""
     assert main(["reproduce", "--out", str(tmp_path), "--fmu", str(fmu_path), "--profile", "actuator-noise"]) == 0

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # ASan/UBSan builds and child test runs
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -110,6 +110,7 @@ def test_sweep_on_an_existing_scheduler(study_dir, fmu_path):
     assert len(pd.read_csv(out / "metrics.csv")) == 8
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
     (study_dir / "short.toml").write_text(SHORT.replace("stop_time = 0.5", "stop_time = 4.0"))
     (study_dir / "many.toml").write_text(STUDY.replace("draws = 2", "draws = 10"))
@@ -153,6 +154,7 @@ def test_chunked_results_equal_single_runs(study_dir, fmu_path):
             assert frame.loc[case_id(overrides), name] == alone[name], name  # CSV holds repr: the same double
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_no_case(study_dir, fmu_path):
     import psutil
 
