@@ -66,10 +66,14 @@ def _cmd_build_fmu(args: argparse.Namespace) -> int:
 
     from fmu import build_fmu, parse_platforms
 
+    from cosim.results import check_output_folder
+
     try:
         platforms = parse_platforms(args.platforms)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if args.out is not None:
+        check_output_folder(args.out, make=False)
     path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version)
     md = read_model_description(path)
     interfaces = [name for name, present in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
@@ -96,10 +100,14 @@ def _cmd_build_controller_fmu(args: argparse.Namespace) -> int:
     from fmu import build_fmu, parse_platforms
     from fmu.controller_model import controller_model
 
+    from cosim.results import check_output_folder
+
     try:
         platforms = parse_platforms(args.platforms)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if args.out is not None:
+        check_output_folder(args.out, make=False)
     model = controller_model(*_parse_sets(args.sets))
     path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version, model=model)
     md = read_model_description(path)
@@ -355,14 +363,15 @@ def _study_noise(args: argparse.Namespace) -> int:
                          "for the report's verdict)")
     if args.workers is not None and not 1 <= args.workers <= 64:
         raise UsageError(f"--workers: {args.workers} is out of range; allowed: 1 to 64")
+    from cosim.results import check_output_folder
+
     out = Path(args.out or "noise-study")
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out: {out} exists and is not a directory")
+    check_output_folder(out, make=False)
     scenario = load_scenario(args.scenario or "noisy")
     if scenario.snr_db is None:
         raise UsageError(f"--scenario: {scenario.source} has no [noise] snr_db; the noise study needs one")
     fmu_path = _resolve_fmu(args.fmu)
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(out)
     progress = (lambda message: print(f"spherebot: {message}", file=sys.stderr, flush=True))
     study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers)
     written = write_noise_study(study, out)
@@ -388,9 +397,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.scheduler:
         raise UsageError("--workers: means nothing with --scheduler (the cluster has its own workers)")
     study = load_study(args.study)
-    out = Path(args.out) if args.out else Path(args.study).with_suffix("")
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out: {out} exists and is not a directory")
+    from cosim.results import check_output_folder
+
+    out = check_output_folder(Path(args.out) if args.out else Path(args.study).with_suffix(""), make=False)
     fmu_path = _resolve_fmu(args.fmu)
     if args.chunk is not None and not 1 <= args.chunk <= 1024:
         raise UsageError(f"--chunk: {args.chunk} is out of range; allowed: 1 to 1024 cases per lockstep batch")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+
 __all__ = ["ConfigurationError", "FMUError", "FMIStatusError", "RunFailed", "SimulationDiverged", "EXIT_USAGE",
-           "EXIT_RUNTIME", "read_user_text"]
+           "EXIT_RUNTIME", "read_user_text", "user_file_errors"]
 
 EXIT_USAGE = 2  # bad command line, scenario file, FMU or output path
 EXIT_RUNTIME = 1  # the run itself failed
@@ -53,8 +55,15 @@ def read_user_text(path, what: str) -> str:
     from pathlib import Path
 
     path = Path(path)
-    try:
+    with user_file_errors(path, what):
         return path.read_bytes().decode("utf-8-sig")
+
+
+@contextlib.contextmanager
+def user_file_errors(path, what: str):
+    """Reading a user's file in here: a missing, unreadable or binary file becomes one ConfigurationError line."""
+    try:
+        yield
     except FileNotFoundError:
         raise ConfigurationError(f"{path}: no such {what}") from None
     except IsADirectoryError:

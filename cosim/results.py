@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .errors import ConfigurationError
 
-__all__ = ["check_output_path", "atomic_write", "csv_bytes", "write_csv", "write_run", "sidecar_bytes", "sidecar_path",
+__all__ = ["check_output_folder", "check_output_path", "atomic_write", "write_files", "csv_bytes", "write_csv", "write_run", "sidecar_bytes", "sidecar_path",
            "file_sha256"]
 
 
@@ -21,6 +21,37 @@ def _same(a: Path, b: Path) -> bool:
         return a.exists() and b.exists() and os.path.samefile(a, b)
     except OSError:
         return False
+
+
+def check_output_folder(path, option: str = "--out", make: bool = True) -> Path:
+    """Fail before any work if the folder `path` cannot hold a command's outputs; make it (parents too).
+
+    A file where the folder (or one of its parents) goes, a folder that cannot be made or written, or one in
+    the build cache: one ConfigurationError line naming the option and the path.
+    """
+    from fmu.cache import cache_directory
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigurationError(f"{option}: {path} exists and is not a directory; allowed: a new or existing folder")
+    for parent in path.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ConfigurationError(f"{option}: {path} lies under {parent}, which is a file; allowed: a folder path")
+    cache = cache_directory().resolve()
+    resolved = path.resolve()
+    if resolved == cache or cache in resolved.parents:
+        raise ConfigurationError(f"{option}: {path} lies in the build cache {cache}; allowed: a folder outside it")
+    if not make:
+        return path
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".probe.", dir=path)  # access() says yes to root on read-only mounts
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigurationError(f"{option}: {path} cannot be made or written ({exc.strerror or exc}); allowed: a "
+                                 "writable folder") from None
+    return path
 
 
 def check_output_path(path, inputs=(), sidecar: bool = True) -> Path:
@@ -105,6 +136,44 @@ def atomic_write(path, data) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def write_files(folder, files: dict[str, bytes]) -> None:
+    """Write several files into `folder` as one set: all of them new, or (on any failure) all as they were.
+
+    Each is staged beside its final name first (modes from the umask, as `atomic_write`); then each is renamed
+    over its target, the target's old version kept under a temporary link until every rename has succeeded,
+    and put back if one fails.
+    """
+    folder = Path(folder)
+    staged, kept, done = {}, {}, []
+    try:
+        for name, data in files.items():
+            mode = _new_file_mode(folder / name)
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial", dir=folder)
+            staged[name] = tmp
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, mode)
+        for name in files:
+            if (folder / name).is_file():
+                kept[name] = tempfile.mktemp(prefix=f".{name}.", suffix=".previous", dir=folder)
+                os.link(folder / name, kept[name])
+        for name, tmp in staged.items():
+            os.replace(tmp, folder / name)
+            done.append(name)
+    except BaseException:
+        for name in done:  # put the old set back
+            if name in kept:
+                os.replace(kept.pop(name), folder / name)
+            else:
+                (folder / name).unlink(missing_ok=True)
+        raise
+    finally:
+        for path in [*staged.values(), *kept.values()]:
+            Path(path).unlink(missing_ok=True)
 
 
 def csv_bytes(columns, rows) -> bytes:

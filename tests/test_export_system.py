@@ -124,3 +124,55 @@ def test_libcosim_is_a_jacobi_master_on_a_nanosecond_clock(fmu_path, tmp_path):
     assert by_hand == omega
     ours = run(s, "pd-fnn", fmu_path, "cs", coupling="delayed").array("omega")[1:]
     assert 0 < np.max(np.abs(ours - np.array(omega))) < 1e-4
+
+
+def test_same_named_fmus_are_exported_side_by_side_with_the_umasks_modes(fmu_path, tmp_path):
+    """Two inputs both called model.fmu used to overwrite each other, and every file came out 0600."""
+    import os
+    import shutil
+    import stat
+
+    from fmu import build_fmu
+    from fmu.controller_model import controller_model
+
+    (tmp_path / "p").mkdir()
+    (tmp_path / "c").mkdir()
+    shutil.copyfile(fmu_path, tmp_path / "p" / "model.fmu")
+    shutil.copyfile(build_fmu(model=controller_model()), tmp_path / "c" / "model.fmu")
+    out = tmp_path / "system"
+    old = os.umask(0o022)
+    try:
+        assert main(["export-system", "--scenario", "nominal", "--controller", "pid-fnn", "--out", str(out), "--fmu",
+                     str(tmp_path / "p" / "model.fmu"), "--controller-fmu", str(tmp_path / "c" / "model.fmu")]) == 0
+    finally:
+        os.umask(old)
+    assert sorted(p.name for p in out.iterdir()) == sorted(["OspSystemStructure.xml", "model_controller.fmu",
+                                                            "model_plant.fmu", SCENARIO_FILE])
+    assert (out / "model_plant.fmu").read_bytes() == (tmp_path / "p" / "model.fmu").read_bytes()
+    assert (out / "model_controller.fmu").read_bytes() == (tmp_path / "c" / "model.fmu").read_bytes()
+    assert {stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()} == {0o644}
+    text = (out / SYSTEM_FILE).read_text()
+    assert 'source="model_plant.fmu"' in text and 'source="model_controller.fmu"' in text
+
+
+def test_the_exported_set_is_all_or_nothing(fmu_path, tmp_path, monkeypatch):
+    """A failure while the files are renamed into place leaves the earlier export as it was, whole."""
+    import os
+
+    out = tmp_path / "system"
+    assert main(["export-system", "--scenario", "nominal", "--controller", "pid", "--out", str(out), "--fmu",
+                 str(fmu_path)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_replace, calls = os.replace, []
+
+    def failing_third(src, dst):
+        calls.append(dst)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", failing_third)
+    assert main(["export-system", "--scenario", "damping-steps", "--controller", "pid-fnn", "--out", str(out),
+                 "--fmu", str(fmu_path)]) != 0
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -221,3 +221,29 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     assert not [p for p in out.rglob("*") if ".partial" in p.name] if out.exists() else True
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path, signum):
+    """Every phase of `reproduce --noise-study` answers a signal: sent while the noise study runs (it used to run
+    on for 15-19 s and exit 0), the command ends with 130 within seconds, and the folder has no report that
+    looks current; an earlier report is kept as report.previous.md."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.md").write_text("an earlier report\n")
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "reproduce", "--noise-study", "--out", str(out),
+                             "--fmu", str(fmu_path)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    seen = ""
+    while "noise study:" not in seen:  # the study's first progress line: it is under way
+        line = proc.stderr.readline()
+        assert line, f"reproduce ended before its noise study: {seen}"
+        seen += line
+    proc.send_signal(signum)
+    started = time.monotonic()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, seen + err
+    assert time.monotonic() - started < 20
+    assert "Traceback" not in err
+    assert not (out / "report.md").exists() and (out / "report.previous.md").read_text() == "an earlier report\n"

@@ -26,6 +26,8 @@ __all__ = ["FORMATS", "robot_geometry", "Animation", "animate"]
 FORMATS = (".gif", ".mp4")
 STATE_NAMES = ("theta", "alpha", "omega", "reference")
 MAX_FRAMES = 20_000
+MAX_LENGTH = 1e3  # m: R and l beyond this are no robot's
+MAX_TRAVEL = 1e12  # m: R theta beyond this has no distinct doubles left at a drawing's scale
 
 
 def robot_geometry(theta: float, alpha: float, R: float, l: float) -> dict:
@@ -53,14 +55,22 @@ class Animation:
         run.require(STATE_NAMES + ("time",), "animate needs the states; runs written by this version have them "
                     "(simulate the scenario again)")
         self.run = run
-        self.R, self.l = run.parameter("R"), run.parameter("l")
+        self.R, self.l = run.parameter("R", high=MAX_LENGTH), run.parameter("l", high=MAX_LENGTH)
         c = run.columns
         t = c["time"]
         start = float(t[0]) if start is None else start
         stop = float(t[-1]) if stop is None else stop
         if not (t[0] - 1e-12 <= start < stop <= t[-1] + 1e-12):
             raise ConfigurationError(f"--from/--to: [{start:g}, {stop:g}] s is not inside the run's "
-                                     f"[{t[0]:g}, {t[-1]:g}] s with from < to")
+                                     f"[{t[0]:g}, {t[-1]:g}] s (as read) with from < to")
+        bad = run.non_finite(STATE_NAMES)
+        if bad:
+            raise ConfigurationError(f"{run.path}: {bad}; a robot is drawn from finite states only; allowed: a "
+                                     "--from/--to window without it")
+        if float(np.max(np.abs(c["theta"]))) * self.R > MAX_TRAVEL:
+            raise ConfigurationError(f"{run.path}: R theta reaches {float(np.max(np.abs(c['theta']))) * self.R:.3g} m; "
+                                     f"allowed: travel within {MAX_TRAVEL:g} m (a diverged run: animate the window "
+                                     "before it with --from/--to)")
         n = int(math.floor((stop - start) * fps / speed + 1e-9)) + 1
         if n > max_frames:
             raise ConfigurationError(f"--fps/--speed: {n} frames; allowed: at most {max_frames} for this format "
@@ -81,15 +91,15 @@ class Animation:
         self.camera = transforms.Affine2D()
         world = self.camera + ax.transData  # world coordinates [m] -> the moving view
         ax.axhline(0.0, color="0.3", linewidth=1.5)
-        theta_low, theta_high = float(c["theta"].min()), float(c["theta"].max())
-        ticks = np.arange(R * theta_low - 4 * R, R * theta_high + 4 * R, R / 2)
 
         def moving(artist):
             artist.set_transform(world)
             artist.set_animated(True)
             return artist
 
-        (self.ground,) = ax.plot(ticks, np.zeros_like(ticks), "|", color="0.4", markersize=8)
+        # the ground's ticks are placed per frame around the robot (a fixed set over the whole road would grow
+        # with the distance travelled)
+        (self.ground,) = ax.plot([], [], "|", color="0.4", markersize=8)
         moving(self.ground)
         self.shell = moving(Circle((0.0, R), R, fill=False, linewidth=2.0, color="tab:blue"))
         ax.add_patch(self.shell)
@@ -105,7 +115,7 @@ class Animation:
         ax.set_title(f"{run.label}: side view (R = {R:g} m)")
         self.trace.plot(t, c["reference"], label="reference", **REFERENCE_STYLE)
         (self.omega_line,) = self.trace.plot([], [], color="tab:orange", label="omega", animated=True)
-        self.trace.set_xlim(self.frame_times[0], self.frame_times[-1])
+        self.trace.set_xlim(start, stop)  # the window (start < stop), even when it makes one frame
         window = (t >= start - 1e-12) & (t <= stop + 1e-12)
         low = min(c["omega"][window].min(), c["reference"][window].min())
         high = max(c["omega"][window].max(), c["reference"][window].max())
@@ -130,6 +140,10 @@ class Animation:
         g = robot_geometry(c["theta"][row], c["alpha"][row], self.R, self.l)
         (cx, cy), (mx, my), (bx, by) = g["centre"], g["marker"], g["bob"]
         self.camera.clear().translate(-cx, 0.0)
+        spacing = self.R / 2
+        lowest = math.floor((cx - 4 * self.R) / spacing)
+        ticks = (lowest + np.arange(17)) * spacing  # every R/2 over the view's 8 R around the centre
+        self.ground.set_data(ticks, np.zeros_like(ticks))
         self.shell.center = (cx, cy)
         self.spoke.set_data([cx, mx], [cy, my])
         self.marker.set_data([mx], [my])
@@ -199,7 +213,9 @@ def animate(run_path, out, fps: float = 25.0, speed: float = 1.0, start=None, st
         except ImportError:
             raise ConfigurationError(f"--out: {out}: MP4 needs the encoder of the 'video' extra: pip install "
                                      "'spherebot-cosim[video]' (imageio-ffmpeg); or write a .gif") from None
-    anim = Animation(read_run(run_path, need_sidecar=True), fps, speed, start, stop,
+    if start is not None and stop is not None and not start < stop:
+        raise ConfigurationError(f"--from/--to: [{start:g}, {stop:g}] s is not inside the run's times with from < to")
+    anim = Animation(read_run(run_path, need_sidecar=True, start=start, stop=stop), fps, speed, start, stop,
                      GIF_MAX_FRAMES if suffix == ".gif" else MAX_FRAMES)
     partial = out.with_name(f".{out.name}.partial{out.suffix}")
     try:

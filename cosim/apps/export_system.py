@@ -18,12 +18,11 @@ learning loop amplifies).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from ..errors import ConfigurationError
+from ..results import check_output_folder, write_files
 
 __all__ = ["export_system", "SYSTEM_FILE", "SCENARIO_FILE"]
 
@@ -87,27 +86,15 @@ def export_system(scenario, kind: str, out_dir, plant_fmu, controller_fmu) -> Pa
     if off_grid:
         raise ConfigurationError(f"{scenario.source}: an event at t = {off_grid[0]:g} s falls between steps; libcosim "
                                  "applies events at step starts; allowed: events on the step grid")
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigurationError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    files = {Path(plant_fmu).name: Path(plant_fmu).read_bytes(), Path(controller_fmu).name:
-             Path(controller_fmu).read_bytes(),
-             SYSTEM_FILE: system_structure(scenario, kind, Path(plant_fmu).name, Path(controller_fmu).name),
+    out = check_output_folder(out_dir)
+    plant_name, controller_name = Path(plant_fmu).name, Path(controller_fmu).name
+    if plant_name == controller_name:  # two inputs of one name (model.fmu, say): each keeps its own file
+        stem, suffix = Path(plant_name).stem, Path(plant_name).suffix
+        plant_name, controller_name = f"{stem}_plant{suffix}", f"{stem}_controller{suffix}"
+    files = {plant_name: Path(plant_fmu).read_bytes(), controller_name: Path(controller_fmu).read_bytes(),
+             SYSTEM_FILE: system_structure(scenario, kind, plant_name, controller_name),
              SCENARIO_FILE: (json.dumps(scenario_events(scenario), indent=2) + "\n").encode()}
-    staged = {}
-    try:
-        for name, data in files.items():
-            fd, partial = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial", dir=out)
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            staged[name] = partial
-        for name, partial in staged.items():
-            os.replace(partial, out / name)
-    finally:
-        for partial in staged.values():
-            if os.path.exists(partial):
-                os.unlink(partial)
+    write_files(out, files)  # the four as one set: a reader never finds a system with another's FMUs
     return out
 
 

@@ -79,9 +79,9 @@ def _chunk_metrics(chunk, kind, fmu_path):
     return out
 
 
-def _run_all(jobs, kind, fmu_path, progress, workers):
+def _run_all(jobs, kind, fmu_path, progress, workers, stop_requested=lambda: False):
     """Every job (key, scenario) in lockstep batches of BATCH_RUNS, spread over `workers` processes."""
-    from concurrent.futures import as_completed
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     from .processes import spawn_pool, stop_pool
 
@@ -89,6 +89,8 @@ def _run_all(jobs, kind, fmu_path, progress, workers):
     out, done = {}, 0
     if workers <= 1 or len(chunks) == 1:
         for chunk in chunks:
+            if stop_requested():
+                raise KeyboardInterrupt
             out.update(_chunk_metrics(chunk, kind, fmu_path))
             done += len(chunk)
             if progress:
@@ -96,12 +98,16 @@ def _run_all(jobs, kind, fmu_path, progress, workers):
         return out
     pool = spawn_pool(workers)
     try:
-        futures = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
-        for future in as_completed(futures):
-            out.update(future.result())
-            done += futures[future]
-            if progress:
-                progress(done, len(jobs))
+        pending = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
+        while pending:
+            finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            if stop_requested():  # SIGINT or SIGTERM turned into a request by the command
+                raise KeyboardInterrupt
+            for future in finished:
+                out.update(future.result())
+                done += pending.pop(future)
+                if progress:
+                    progress(done, len(jobs))
     except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
         stop_pool(pool)
         raise
@@ -150,10 +156,12 @@ def compare_runs(pid_runs, fnn_runs, spans) -> dict:
 
 
 def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, progress=None,
-                workers: int | None = None) -> dict:
+                workers: int | None = None, stop_requested=lambda: False) -> dict:
     """Run every cell; return its per-run rows, its comparisons and the dead zones used.
 
     workers: processes for the batches (default: one per core, at most 4); 1 runs in this process.
+    stop_requested: polled between batches (and every second while waiting for one); when true, the study
+    stops its workers and raises KeyboardInterrupt.
     """
     import os
 
@@ -169,13 +177,14 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
         return (lambda done, total: progress(f"{stage}: {done}/{total} runs")) if progress else None
 
     pid = _run_all([((r, d, s), _cell_scenario(base, r, d, "paper", 0.0, s)) for r, d in conventional
-                    for s in seed_list], "pid", fmu_path, report("PID"), workers)
+                    for s in seed_list], "pid", fmu_path, report("PID"), workers, stop_requested)
     # The dead zone: DEAD_ZONE_FACTOR times the learning error's noise floor in the cell, i.e. the spread of
     # tau_c of PID alone over the last 2 s before the first reference change, averaged over the seeds.
     dead_zones = {(r, d): DEAD_ZONE_FACTOR * float(np.nanmean([pid[(r, d, s)][2] for s in seed_list]))
                   for r, d in conventional}
     fnn = _run_all([((r, d, law, s), _cell_scenario(base, r, d, law, dead_zones[(r, d)], s)) for r, d in conventional
-                    for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path, report("PID + FNN"), workers)
+                    for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path, report("PID + FNN"), workers,
+                   stop_requested)
     rows, cells = [], []
     for r, d in conventional:
         for law in LEARNING_LAWS:

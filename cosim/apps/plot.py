@@ -8,7 +8,10 @@ the run logged them with --log-parameters).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import ConfigurationError
 from ..runfile import RunFile, read_run
@@ -36,8 +39,24 @@ def _labels(runs: list[RunFile]) -> list[str]:
     return [f"{label} ({r.path.name})" if labels.count(label) > 1 else label for label, r in zip(labels, runs)]
 
 
+FEW_RUNS = 3  # up to this many runs, each panel has its own legend; beyond, one legend of the runs below them
+
+
+def _drawable(values):
+    """The values with inf and -inf as gaps (NaN), as matplotlib draws NaN; and how many were not finite."""
+    finite = np.isfinite(values)
+    return (values if finite.all() else np.where(finite, values, np.nan)), int(values.size - finite.sum())
+
+
+def _colours(plt, n: int) -> list:
+    if n <= 10:
+        return plt.rcParams["axes.prop_cycle"].by_key()["color"][:max(n, 1)]
+    return [plt.get_cmap("tab20" if n <= 20 else "viridis")(k / max(1, n - 1) if n > 20 else k) for k in range(n)]
+
+
 def plot_runs(runs: list[RunFile], panels=("response", "error", "torque")):
-    """The figure object: one axis per panel, in order, sharing the time axis."""
+    """The figure object: one axis per panel, in order, sharing the time axis. Non-finite values are gaps, counted
+    in the title; many runs get one legend below the panels, in colours that stay distinct."""
     for run in runs:
         for panel in panels:
             if panel in _NEEDS:
@@ -46,35 +65,57 @@ def plot_runs(runs: list[RunFile], panels=("response", "error", "torque")):
         raise ConfigurationError(f"{runs[0].path}: no column f_1_1 in any run; the 'fnn' panel needs the FNN's "
                                  "parameters (simulate with --log-parameters)")
     plt = pyplot()
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.6 * len(panels) + 0.6), sharex=True, squeeze=False)
+    few = len(runs) <= FEW_RUNS
+    height = 2.6 * len(panels) + 0.6 + (0 if few else 0.22 * math.ceil(len(runs) / 3))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, height), sharex=True, squeeze=False, layout="constrained")
     axes = axes[:, 0]
     labels = _labels(runs)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = _colours(plt, len(runs))
+    gaps = 0
+
+    def draw(ax, t, values, **style):
+        nonlocal gaps
+        drawn, missing = _drawable(values)
+        gaps += missing
+        ax.plot(t, drawn, **style)
+
     for ax, panel in zip(axes, panels):
         for k, (run, label) in enumerate(zip(runs, labels)):
             c, t, colour = run.columns, run.columns["time"], colours[k % len(colours)]
+            name = label if few else None  # many runs: named once, in the figure's legend
             if panel == "response":
                 if k == 0:
-                    ax.plot(t, c["reference"], label="reference", **REFERENCE_STYLE)
-                ax.plot(t, c["omega"], color=colour, label=label)
+                    draw(ax, t, c["reference"], label="reference", **REFERENCE_STYLE)
+                draw(ax, t, c["omega"], color=colour, label=label)
                 ax.set_ylabel("omega [rad/s]")
             elif panel == "error":
-                ax.plot(t, c["reference"] - c["omega"], color=colour, label=label)
+                draw(ax, t, c["reference"] - c["omega"], color=colour, label=name)
                 ax.set_ylabel("error omega_d - omega [rad/s]")
             elif panel == "torque":
-                ax.plot(t, c["tau"], color=colour, label=f"tau, {label}")
-                ax.plot(t, c["tau_c"], color=colour, linestyle="--", label=f"tau_c, {label}")
-                ax.plot(t, c["tau_n"], color=colour, linestyle=":", label=f"tau_n, {label}")
+                draw(ax, t, c["tau"], color=colour, label=f"tau, {label}" if few else None)
+                draw(ax, t, c["tau_c"], color=colour, linestyle="--", label=f"tau_c, {label}" if few else None)
+                draw(ax, t, c["tau_n"], color=colour, linestyle=":", label=f"tau_n, {label}" if few else None)
                 ax.set_ylabel("torque [N.m]")
+                if not few:
+                    ax.set_title("tau solid, tau_c dashed, tau_n dotted", fontsize=8)
             elif panel == "fnn" and run.has("f_1_1"):
                 names = [n for n in c if n.startswith("f_")]
-                for j, name in enumerate(names):
-                    ax.plot(t, c[name], color=colour, linewidth=0.8, label=label if j == 0 else None)
+                for j, column in enumerate(names):
+                    draw(ax, t, c[column], color=colour, linewidth=0.8, label=name if j == 0 else None)
                 ax.set_ylabel("FNN consequents f_ij [N.m]")
-        ax.legend(loc="best")
+        if few:
+            ax.legend(loc="best")
+    if not few:
+        handles, names = axes[list(panels).index("response")].get_legend_handles_labels() if "response" in panels \
+            else ([], [])
+        if not handles:  # no response panel: the runs' colours alone
+            from matplotlib.lines import Line2D
+
+            handles, names = [Line2D([], [], color=colours[k % len(colours)]) for k in range(len(runs))], labels
+        fig.legend(handles, names, loc="outside lower center", ncol=3, fontsize=7)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(", ".join(labels) if len(labels) <= 3 else f"{len(labels)} runs")
-    fig.tight_layout()
+    title = ", ".join(labels) if len(labels) <= FEW_RUNS else f"{len(labels)} runs"
+    fig.suptitle(title + (f" ({gaps} non-finite values not drawn)" if gaps else ""))
     return fig
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -13,7 +12,7 @@ from ..errors import ConfigurationError, RunFailed
 from ..master import run
 from ..metrics import (METRIC_NAMES, MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, run_metrics,
                        takeover_ratios)
-from ..results import atomic_write, csv_bytes, write_run
+from ..results import check_output_folder, atomic_write, csv_bytes, write_run
 from ..scenario import load_scenario
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
 from .processes import spawn_pool, stop_pool
@@ -185,10 +184,9 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     """
     if profile not in PROFILES:
         raise ConfigurationError(f"--profile: {profile!r} is unknown; allowed: {', '.join(PROFILES)}")
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigurationError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_folder(out_dir)
+    if (out / "report.md").is_file():  # an earlier report describes the runs about to be replaced: kept, and
+        os.replace(out / "report.md", out / "report.previous.md")  # no longer looking current if this one stops
     progress = _Progress(len(PAPER_RUNS), stream)
     pool = seeds = ours = None
     if (os.cpu_count() or 1) >= 2:  # the seed batches, then our figures, on another core while this one works
@@ -233,7 +231,8 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         from .noise_study import noise_study as run_noise_study, write_noise_study
 
         study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
-                                progress=lambda m: print(f"noise study: {m}", file=stream, flush=True), workers=workers)
+                                progress=lambda m: print(f"noise study: {m}", file=stream, flush=True), workers=workers,
+                                stop_requested=stop_requested)
         study_section = write_noise_study(study, out)["section"]
     atomic_write(out / "report.md", _report(claims, metrics, paper_figures, figures, results, mode, profile, noise,
                                             study_section).encode())
