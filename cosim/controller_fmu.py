@@ -15,7 +15,7 @@ from pathlib import Path
 from controller import ControllerConfig, StepResult
 
 from .compiled_controller import Theorem1Check
-from .errors import FMUError
+from .errors import FMUError, FMUNotDriven
 from .plant_fmu import FMUInstance, check_fmu, check_variables, logging_callbacks
 
 __all__ = ["ControllerFMU", "check_controller_description"]
@@ -31,7 +31,7 @@ def check_controller_description(md, path: Path, config: ControllerConfig) -> No
     """An FMI 2.0 Co-Simulation FNNController of the configured network shape, with our table's variables."""
     model = _model(config)
     if md.modelName != model.name:
-        raise FMUError(f"{path}: is the model '{md.modelName}', not {model.name} (the controller of "
+        raise FMUNotDriven(f"{path}: is the model '{md.modelName}', not {model.name} (the controller of "
                        f"{config.n_error_sets} x {config.n_error_rate_sets} membership functions; build it with "
                        f"'spherebot build-controller-fmu --sets {config.n_error_sets}x{config.n_error_rate_sets}')")
     check_variables(md, path, model.by_name, model.name, "spherebot build-controller-fmu")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 
-__all__ = ["ConfigurationError", "FMUError", "FMIStatusError", "RunFailed", "SimulationDiverged", "EXIT_USAGE",
+__all__ = ["ConfigurationError", "FMUError", "FMUNotDriven", "FMIStatusError", "RunFailed", "SimulationDiverged", "EXIT_USAGE",
            "EXIT_RUNTIME", "read_user_text", "user_file_errors"]
 
 EXIT_USAGE = 2  # bad command line, scenario file, FMU or output path
@@ -18,7 +18,12 @@ class ConfigurationError(ValueError):
 
 
 class FMUError(ConfigurationError):
-    """The FMU is missing, not an FMU, or not a SphericalRobot FMU."""
+    """The FMU is missing, not an FMU, damaged, or not a SphericalRobot FMU."""
+
+
+class FMUNotDriven(FMUError):
+    """A working FMU that this master does not drive: another FMI version, or another model (`validate` says so
+    beside the FMU's validity instead of counting it as a problem)."""
 
 
 class FMIStatusError(RuntimeError):

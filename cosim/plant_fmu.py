@@ -12,7 +12,7 @@ from pathlib import Path
 
 from fmu.variables import BY_NAME, INPUTS, OUTPUT_NAMES, PARAMETERS, STATES
 
-from .errors import ConfigurationError, FMIStatusError, FMUError
+from .errors import ConfigurationError, FMIStatusError, FMUError, FMUNotDriven
 
 __all__ = ["PlantFMU", "REQUIRED_VARIABLES", "check_model_description", "probe_binary"]
 
@@ -119,12 +119,12 @@ def check_variables(md, path: Path, expected: dict, model: str, rebuild: str) ->
     """FMI 2.0, and each expected variable (name -> fmu.variables.Variable) present with its value reference and
     causality: an FMU whose references disagree with our table would run and give wrong results."""
     if not str(md.fmiVersion).startswith("2."):
-        raise FMUError(f"{path}: is an FMI {md.fmiVersion} FMU; the master drives FMI 2.0 (build one with "
+        raise FMUNotDriven(f"{path}: is an FMI {md.fmiVersion} FMU; the master drives FMI 2.0 (build one with "
                        f"'{rebuild} --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
     names = {v.name: v for v in md.modelVariables}
     missing = [n for n in expected if n not in names]
     if missing:
-        raise FMUError(f"{path}: not a {model} FMU (model '{md.modelName}' lacks the variables "
+        raise FMUNotDriven(f"{path}: not a {model} FMU (model '{md.modelName}' lacks the variables "
                        f"{', '.join(missing[:5])})")
     wrong = [f"{n} has {names[n].valueReference}, the model's table {v.vr}" for n, v in expected.items()
              if names[n].valueReference != v.vr]
@@ -198,7 +198,7 @@ def _read_model_description(path: Path):
     version = re.search(r'fmiVersion\s*=\s*"([^"]*)"', head)
     if version and not version.group(1).startswith("2."):
         command = "build-controller-fmu" if "FNNController" in head else "build-fmu"
-        raise FMUError(f"{path}: is an FMI {version.group(1)} FMU; the master drives FMI 2.0 (build one with "
+        raise FMUNotDriven(f"{path}: is an FMI {version.group(1)} FMU; the master drives FMI 2.0 (build one with "
                        f"'spherebot {command} --fmi-version 2'; FMI 3.0 FMUs are for other importers)")
     try:
         return read_model_description(str(path), validate=False)

@@ -262,3 +262,43 @@ def test_the_fmu_suite_covers_the_controller(controller_fmu):
     finally:
         cs.close()
         other.close()
+
+
+def _rewritten(source, target, old: bytes, new: bytes):
+    """A copy of an FMU with its modelDescription.xml edited (the binary unchanged)."""
+    import zipfile
+
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                assert old in data
+                data = data.replace(old, new)
+            dst.writestr(info, data)
+    return target
+
+
+def test_validate_tells_validity_and_what_our_master_drives_apart(controller_fmu, fmu_cache, tmp_path, capsys):
+    """Two answers: the FMU's problems (exit 1), and whether spherebot's master drives it (information)."""
+    import re
+
+    from fmu import build_fmu
+
+    import zipfile
+
+    guid = re.search(rb'guid="(\{[^}]*\})"', zipfile.ZipFile(controller_fmu).read("modelDescription.xml")).group(1)
+    wrong_guid = _rewritten(controller_fmu, tmp_path / "wrong-guid.fmu", guid, b"{00000000-0000-0000-0000-000000000000}")
+    assert main(["validate", str(wrong_guid)]) == 1  # its binary refuses the GUID: a problem in any importer
+    err = capsys.readouterr().err
+    assert "spherebot simulate --controller-fmu refuses it" in err and "instantiated" in err
+    far = _rewritten(controller_fmu, tmp_path / "far.fmu", b'modelName="FNNController"',
+                     b'modelName="FNNController_99x99"')
+    assert main(["validate", str(far)]) == 0  # a name outside the shapes the controller builds: said, no crash
+    out = capsys.readouterr()
+    assert "internal error" not in out.err and "does not drive it" in out.out, out
+    fmi3 = build_fmu(model=controller_model(), fmi_version=3)
+    assert main(["validate", str(fmi3)]) == 0  # our own FMI 3.0 FMU is valid; the master drives FMI 2.0 only
+    out = capsys.readouterr().out
+    assert "0 problems found; spherebot's master does not drive it: is an FMI 3.0 FMU" in out
+    assert main(["validate", str(controller_fmu)]) == 0
+    assert "spherebot simulate --controller-fmu drives it" in capsys.readouterr().out
