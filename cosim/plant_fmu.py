@@ -162,6 +162,8 @@ def probe_binary(md, folder: str, path: Path) -> None:
                               timeout=60)
     except subprocess.TimeoutExpired:
         raise FMUError(f"{path}: its binary {library.name} hangs when loaded") from None
+    if done.returncode in (-signal.SIGINT, -signal.SIGTERM):  # a terminal's Ctrl-C reached the probe too: the
+        raise KeyboardInterrupt  # user's interrupt, not a damaged binary
     if done.returncode < 0:
         name = signal.Signals(-done.returncode).name
         raise FMUError(f"{path}: its binary binaries/{platform}/{library.name} crashes when loaded ({name}); the FMU "
