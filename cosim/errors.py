@@ -4,15 +4,23 @@ from __future__ import annotations
 
 import contextlib
 
-__all__ = ["ConfigurationError", "FMUError", "FMUNotDriven", "FMIStatusError", "RunFailed", "SimulationDiverged", "EXIT_USAGE",
-           "EXIT_RUNTIME", "read_user_text", "user_file_errors"]
+__all__ = ["ConfigurationError", "UsageError", "FMUError", "FMUNotDriven", "FMIStatusError", "RunFailed",
+           "SimulationDiverged", "EXIT_USAGE", "EXIT_RUNTIME", "EXIT_INTERRUPTED", "read_user_text", "user_file_errors"]
 
 EXIT_USAGE = 2  # bad command line, scenario file, FMU or output path
 EXIT_RUNTIME = 1  # the run itself failed
+EXIT_INTERRUPTED = 130  # SIGINT or SIGTERM: what was finished is kept
 
 
 class ConfigurationError(ValueError):
     """A scenario, option, FMU or path is not usable; the message names file, key, value and what is allowed."""
+
+    exit_status = EXIT_USAGE
+
+
+class UsageError(Exception):
+    """A command-line option that is out of range or meaningless with the others (not a ValueError, so that
+    parsing code that catches ValueError lets it through)."""
 
     exit_status = EXIT_USAGE
 

@@ -240,3 +240,25 @@ def terminal_progress(stream=sys.stderr):
             state["last"] = tenth
             print(f"rendering frame {done}/{total} ({100 * done / total:.0f} %)", file=stream, flush=True)
     return report
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("animate")."""
+    parser.add_argument("run", metavar="RUN.csv", help="a run written by 'spherebot simulate' (its sidecar beside it)")
+    parser.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4", help="the animation to write")
+    parser.add_argument("--fps", type=float, default=25.0, metavar="N", help="frames per second (default 25)")
+    parser.add_argument("--speed", type=float, default=1.0, metavar="X",
+                        help="simulated seconds per second of animation (default 1: real time)")
+    parser.add_argument("--from", dest="start", type=float, metavar="T", help="start time [s] (default: the run's)")
+    parser.add_argument("--to", dest="stop", type=float, metavar="T", help="end time [s] (default: the run's)")
+
+
+def main(args) -> int:
+    from cosim.apps.animate import animate, terminal_progress
+    from cosim.results import check_output_path
+
+    out = check_output_path(args.out, [args.run], sidecar=False)
+    done = animate(args.run, out, fps=args.fps, speed=args.speed, start=args.start, stop=args.stop,
+                   progress=terminal_progress())
+    print(f"{done['path']}: {done['frames']} frames, {done['size'][0]} x {done['size'][1]} px")
+    return 0

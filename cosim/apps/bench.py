@@ -27,6 +27,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..errors import UsageError
+from .options import resolve_fmu
+
 __all__ = ["run_benchmark"]
 
 NUMPY_LOOP = ["-m", "cosim.apps.numpy_baseline"]  # run as its own process, from any installation
@@ -115,9 +118,9 @@ def _casadi_loop(steps):
     import casadi as ca
 
     from controller import make_controller
-    from plant_model import RobotParameters, equations
     from cosim.master import schedule_value
     from cosim.scenario import load_scenario
+    from plant_model import RobotParameters, equations
 
     scenario = load_scenario("nominal")
     h = scenario.step
@@ -146,9 +149,9 @@ def _closed_loop_function(h):
     """The paper's PID + FNN and the plant's RK4 step as one CasADi SX Function (z, omega_d) -> z'."""
     import casadi as ca
 
-    from plant_model import RobotParameters, equations
     from controller.fnn import SIGMA_CEILING
     from cosim.scenario import load_scenario
+    from plant_model import RobotParameters, equations
 
     scenario = load_scenario("nominal")
     cfg = scenario.controller_config("pid-fnn")
@@ -470,3 +473,24 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
     return {"per_step": {k: _median(v) / steps for k, v in step_times.items()},
             "processes": {k: _median(v) for k, v in process_times.items()},
             "batch_vs_compiled": vs_compiled[0], "batch_speedup": vs_single[0]}
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("bench")."""
+    parser.add_argument("--repeats", type=int, default=5, metavar="N",
+                        help="interleaved rounds, the order rotated each round; medians and spread (default 5)")
+    parser.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+    parser.add_argument("--sweep-cases", type=int, default=0, metavar="N",
+                        help="the sweep row with N noisy cases instead of 128, against one batch process of the same "
+                             "cases (e.g. 1024; 10000 takes many minutes a round)")
+
+
+def main(args) -> int:
+    from cosim.apps.bench import run_benchmark
+
+    if args.repeats < 1:
+        raise UsageError(f"--repeats: {args.repeats} is out of range; allowed: an integer >= 1")
+    if args.sweep_cases < 0:
+        raise UsageError(f"--sweep-cases: {args.sweep_cases} is out of range; allowed: an integer >= 0")
+    run_benchmark(resolve_fmu(args.fmu), repeats=args.repeats, sweep_cases=args.sweep_cases)
+    return 0

@@ -21,7 +21,7 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from ..errors import ConfigurationError
+from ..errors import ConfigurationError, UsageError
 from ..results import check_output_folder, write_files
 
 __all__ = ["export_system", "SYSTEM_FILE", "SCENARIO_FILE"]
@@ -124,3 +124,39 @@ def run_in_libcosim(system_dir, step: float, stop_time: float):
         times.append(k * nanoseconds / 1e9)
         omega.append(observer.last_real_values(index, [omega_vr])[0])
     return times, omega
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("export-system")."""
+    parser.add_argument("--scenario", required=True, metavar="NAME|FILE", help="a scenario without [noise]")
+    parser.add_argument("--controller", required=True, metavar="KIND", help="pd, pd-fnn, pid or pid-fnn")
+    parser.add_argument("--out", required=True, metavar="DIR", help="the folder to write (created if needed)")
+    parser.add_argument("--fmu", metavar="PATH", help="the plant FMU (default: the built-in)")
+    parser.add_argument("--controller-fmu", metavar="PATH", help="the controller FMU (default: the built-in)")
+
+
+def main(args) -> int:
+    from controller import CONTROLLER_KINDS
+    from cosim.apps.export_system import SCENARIO_FILE, SYSTEM_FILE, export_system
+    from cosim.controller_fmu import check_controller_description
+    from cosim.plant_fmu import check_fmu
+    from cosim.scenario import load_scenario
+    from fmu import build_fmu
+    from fmu.controller_model import controller_model
+
+    if args.controller not in CONTROLLER_KINDS:
+        raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+    scenario = load_scenario(args.scenario)
+    config = scenario.controller_config(args.controller)
+    plant = args.fmu or build_fmu()
+    controller = args.controller_fmu or build_fmu(model=controller_model(config.n_error_sets,
+                                                                         config.n_error_rate_sets))
+    import shutil
+
+    for path, check in ((plant, None), (controller, lambda md, p: check_controller_description(md, p, config))):
+        shutil.rmtree(check_fmu(path, "cs", check=check)[1], ignore_errors=True)
+    out = export_system(scenario, args.controller, args.out, plant, controller)
+    print(f"{out}: {SYSTEM_FILE}, {SCENARIO_FILE} (reference and damping events), the two FMUs; run it with "
+          "libcosim (e.g. cosim run), which couples with a one-step delay: compare with "
+          "'spherebot simulate --coupling delayed'")
+    return 0

@@ -125,3 +125,21 @@ def write_plot(paths, out, panels) -> Path:
         raise ConfigurationError(f"--out: {out} has no known format; allowed: a file ending in {', '.join(FORMATS)}")
     runs = [read_run(p) for p in paths]
     return save_figure(plot_runs(runs, panels), out)
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("plot")."""
+    parser.add_argument("runs", nargs="+", metavar="RUN.csv", help="runs written by 'spherebot simulate'")
+    parser.add_argument("--out", required=True, metavar="FILE.png|.svg|.pdf", help="the figure to write")
+    parser.add_argument("--what", default="response,error,torque", metavar="P,Q",
+                        help="panels: response, error, torque, fnn (default response,error,torque)")
+
+
+def main(args) -> int:
+    from cosim.apps.plot import parse_panels, write_plot
+    from cosim.results import check_output_path
+
+    panels = parse_panels(args.what)
+    out = check_output_path(args.out, args.runs, sidecar=False)
+    print(write_plot(args.runs, out, panels))
+    return 0

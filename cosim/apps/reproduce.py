@@ -8,12 +8,19 @@ import sys
 
 import numpy as np
 
-from ..errors import ConfigurationError, RunFailed
+from ..errors import ConfigurationError, RunFailed, UsageError
 from ..master import run
-from ..metrics import (METRIC_NAMES, MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, run_metrics,
-                       takeover_ratios)
-from ..results import check_output_folder, atomic_write, csv_bytes, write_run
+from ..metrics import (
+    METRIC_NAMES,
+    MOVING_AVERAGE_WINDOW,
+    NOISE_METRIC_NAMES,
+    NOISE_SETTLING_BAND,
+    run_metrics,
+    takeover_ratios,
+)
+from ..results import atomic_write, check_output_folder, csv_bytes, write_run
 from ..scenario import load_scenario
+from .options import StopFlag, resolve_fmu
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
 from .processes import spawn_pool, stop_pool
 
@@ -228,7 +235,8 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p, noise)
     study_section = None
     if noise_study:
-        from .noise_study import noise_study as run_noise_study, write_noise_study
+        from .noise_study import noise_study as run_noise_study
+        from .noise_study import write_noise_study
 
         study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
                                 progress=lambda m: print(f"noise study: {m}", file=stream, flush=True), workers=workers,
@@ -314,3 +322,39 @@ def _report(claims, metrics, paper_figures, figures, results, mode, profile, noi
     lines += ["## Our figures", "", "The response with the error beneath it, for every scenario (the paper shows the "
               "error only for PD, Fig. 6).", ""] + [f"![{f}]({f})" for f in figures] + [""]
     return "\n".join(lines)
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("reproduce")."""
+    parser.add_argument("--out", required=True, metavar="DIR", help="directory for the results (created if needed)")
+    parser.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
+    parser.add_argument("--mode", choices=("me", "cs"), default="cs", help="master mode (default cs)")
+    parser.add_argument("--profile", default="paper", metavar="NAME",
+                        help="a reading of the paper's set-up for all four scenarios: paper (default), actuator-noise")
+    parser.add_argument("--noise-seeds", type=int, default=32, metavar="N",
+                        help="seeds the noise claim is judged over (default 32)")
+    parser.add_argument("--noise-study", action="store_true",
+                        help="also run the noise study (every reading and variant, about a minute) into the report")
+
+
+def main(args) -> int:
+    from cosim.apps.reproduce import PROFILES, reproduce
+
+    if args.profile not in PROFILES:
+        raise UsageError(f"--profile: '{args.profile}' is unknown; allowed: {', '.join(PROFILES)}")
+    if not 2 <= args.noise_seeds <= 10_000:
+        raise UsageError(f"--noise-seeds: {args.noise_seeds} is out of range; allowed: an integer from 2 to 10000")
+    fmu_path = resolve_fmu(args.fmu)
+    stop = StopFlag().install()  # Ctrl-C or SIGTERM: the interrupted run's rows are written, then exit 130
+    try:
+        outcome = reproduce(args.out, fmu_path, args.mode, profile=args.profile, noise_study=args.noise_study,
+                            noise_seeds=args.noise_seeds, stop_requested=stop)
+    finally:
+        stop.restore()
+    claims = outcome["claims"]
+    held = sum(c["reproduced"] for c in claims)
+    print(f"{args.out}: 8 runs, {args.noise_seeds} noise seeds x 2, metrics.csv, report.md (profile {args.profile}); "
+          f"{held} of {len(claims)} claims of the paper reproduced")
+    for c in claims:
+        print(f"  [{'yes' if c['reproduced'] else ' no'}] {c['claim']}")
+    return 0

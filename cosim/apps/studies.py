@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 
+from ..errors import UsageError
 from ..master import run
-from ..metrics import run_metrics
-from ..metrics import takeover_ratios
+from ..metrics import run_metrics, takeover_ratios
 from ..scenario import Scenario
+from .options import resolve_fmu
 
 __all__ = ["DEFAULT_LEARNING_RATES", "learning_rate_study", "STUDY_COLUMNS"]
 
@@ -39,3 +41,81 @@ def learning_rate_study(scenario: Scenario, fmu_path, rates=DEFAULT_LEARNING_RAT
                          max(abs(m["steady_state_error"]) for m in ms), max(m["overshoot"] for m in ms),
                          max(takeover_ratios(result))))
     return rows
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("study")."""
+    parser.add_argument("what", choices=("learning-rate", "noise"), help="the study to run")
+    parser.add_argument("--scenario", metavar="NAME|FILE", help="scenario (default: nominal; noise: noisy)")
+    parser.add_argument("--rates", metavar="A,B,...",
+                        help=f"learning-rate: learning rates to try [N.m/s] (default {DEFAULT_RATES})")
+    parser.add_argument("--seeds", type=int, metavar="N", help="noise: seeds per cell (default 32)")
+    parser.add_argument("--workers", type=int, metavar="N", help="noise: processes (default: one per core)")
+    parser.add_argument("--out", metavar="FILE.csv|DIR",
+                        help="learning-rate: also write the table as CSV; noise: the folder (default noise-study)")
+    parser.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+
+
+def main(args) -> int:
+    if args.what == "noise":
+        return _study_noise(args)
+    if args.seeds is not None or args.workers is not None:
+        raise UsageError("--seeds and --workers belong to 'study noise'; 'study learning-rate' takes --rates")
+    from cosim.apps.studies import STUDY_COLUMNS, learning_rate_study
+    from cosim.results import atomic_write, check_output_path, csv_bytes
+    from cosim.scenario import load_scenario
+
+    out = check_output_path(args.out, [args.scenario, args.fmu], sidecar=False) if args.out else None
+    rates_text = args.rates or DEFAULT_RATES
+    try:
+        rates = [float(r) for r in rates_text.split(",")]
+    except ValueError:
+        raise UsageError(f"--rates: '{rates_text}' is not a comma-separated list of numbers") from None
+    if not all(math.isfinite(r) and r > 0 for r in rates):
+        raise UsageError(f"--rates: '{rates_text}' has values that are not > 0")
+    rows = learning_rate_study(load_scenario(args.scenario or "nominal"), resolve_fmu(args.fmu), rates)
+    print("| " + " | ".join(STUDY_COLUMNS) + " |")
+    print("|" + " --- |" * len(STUDY_COLUMNS))
+    for row in rows:
+        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
+    if out:
+        atomic_write(out, csv_bytes(STUDY_COLUMNS, [(r[0], r[1], *r[2:]) for r in rows]).replace(b"'", b""))
+    return 0
+
+
+DEFAULT_RATES = "0.1,0.3,1,3,10,30,100,200,500"
+
+
+def _study_noise(args) -> int:
+    """The noise study: every reading x derivative x learning law, PID beside PID + FNN, N seeds each."""
+    from pathlib import Path
+
+    from cosim.apps.noise_study import noise_study, write_noise_study
+    from cosim.scenario import load_scenario
+
+    if args.rates is not None:
+        raise UsageError("--rates belongs to 'study learning-rate'")
+    seeds = 32 if args.seeds is None else args.seeds
+    if not 2 <= seeds <= 10_000:
+        raise UsageError(f"--seeds: {seeds} is out of range; allowed: an integer from 2 to 10000 (32 or more "
+                         "for the report's verdict)")
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise UsageError(f"--workers: {args.workers} is out of range; allowed: 1 to 64")
+    from cosim.results import check_output_folder
+
+    out = Path(args.out or "noise-study")
+    check_output_folder(out, make=False)
+    scenario = load_scenario(args.scenario or "noisy")
+    if scenario.snr_db is None:
+        raise UsageError(f"--scenario: {scenario.source} has no [noise] snr_db; the noise study needs one")
+    fmu_path = resolve_fmu(args.fmu)
+    check_output_folder(out)
+    progress = (lambda message: print(f"spherebot: {message}", file=sys.stderr, flush=True))
+    study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers)
+    written = write_noise_study(study, out)
+    held = [c for c in study["cells"] if c["comparison"]["holds"]]
+    print(f"{out}: {len(study['rows'])} rows in {written['csv'].name}, {written['figure'].name}, "
+          f"{written['report'].name}; the claim holds in {len(held)} of {len(study['cells'])} cells")
+    for c in held:
+        print(f"  holds: {c['reading']} noise, {c['derivative']} derivative, {c['learning']} learning")
+    return 0

@@ -34,10 +34,12 @@ import json
 import math
 import os
 import random
+import sys
 import tomllib
 from pathlib import Path
 
-from ..errors import ConfigurationError
+from ..errors import EXIT_INTERRUPTED, ConfigurationError, UsageError
+from .options import resolve_fmu
 
 __all__ = ["Study", "load_study", "expand_cases", "run_case", "run_study", "METRIC_COLUMNS"]
 
@@ -557,3 +559,51 @@ def _readable_case(path: Path) -> bool:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return False
     return isinstance(row, dict) and row.get("case") == path.stem
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("sweep")."""
+    parser.add_argument("study", metavar="STUDY.toml", help="the study file (see cosim/sweep.py or the README)")
+    parser.add_argument("--out", metavar="DIR", help="results folder (default: the study file's name without .toml)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a LocalCluster)")
+    parser.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: all cores)")
+    parser.add_argument("--save-runs", action="store_true", help="also write every run's CSV into DIR/runs")
+    parser.add_argument("--chunk", type=int, metavar="N",
+                        help="cases per task (default: about four tasks per worker; at most 16 with --save-runs)")
+    parser.add_argument("--tls-ca-file", metavar="PEM", help="with a tls:// scheduler: the CA that signed its certificate")
+    parser.add_argument("--tls-cert", metavar="PEM", help="with a tls:// scheduler: this client's certificate")
+    parser.add_argument("--tls-key", metavar="PEM", help="with a tls:// scheduler: this client's private key")
+    parser.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in)")
+
+
+def main(args) -> int:
+    import importlib.util
+    from pathlib import Path
+
+    from cosim.apps.sweep import load_study, run_study
+
+    if importlib.util.find_spec("distributed") is None or importlib.util.find_spec("pyarrow") is None:
+        raise UsageError("sweep needs Dask and pyarrow, the 'sweep' extra: pip install 'spherebot-cosim[sweep]'")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise UsageError(f"--workers: {args.workers} is out of range; allowed: an integer from 1 to 256")
+    if args.workers is not None and args.scheduler:
+        raise UsageError("--workers: means nothing with --scheduler (the cluster has its own workers)")
+    study = load_study(args.study)
+    from cosim.results import check_output_folder
+
+    out = check_output_folder(Path(args.out) if args.out else Path(args.study).with_suffix(""), make=False)
+    fmu_path = resolve_fmu(args.fmu)
+    if args.chunk is not None and not 1 <= args.chunk <= 1024:
+        raise UsageError(f"--chunk: {args.chunk} is out of range; allowed: 1 to 1024 cases per lockstep batch")
+    from cosim.apps.cluster import security_from
+
+    security = security_from(args.tls_ca_file, args.tls_cert, args.tls_key)
+    outcome = run_study(study, fmu_path, out, scheduler=args.scheduler, workers=args.workers,
+                        save_runs=args.save_runs, chunk=args.chunk, security=security)
+    print(f"{out}: {outcome['done']} of {outcome['cases']} cases in metrics.csv and metrics.parquet"
+          + (f", {outcome['figure']}" if outcome["figure"] else "")
+          + (f"; {outcome['failed']} failed (their rows say why)" if outcome.get("failed") else ""))
+    if outcome["interrupted"]:
+        print("spherebot: interrupted; run the same command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0

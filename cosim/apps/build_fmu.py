@@ -1,0 +1,36 @@
+"""`spherebot build-fmu`: write SphericalRobot.fmu (from the build cache)."""
+
+from __future__ import annotations
+
+from ..errors import UsageError
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("build-fmu")."""
+    parser.add_argument("--out", metavar="DIR", default=".", help="directory to write SphericalRobot.fmu into (default .)")
+    parser.add_argument("--rebuild", action="store_true", help="rebuild even if the cached FMU is current")
+    parser.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, help="FMI 2.0 (default) or 3.0")
+    parser.add_argument("--platforms", default="linux64", metavar="P,Q",
+                        help="binaries to carry: linux64,win64,darwin64,aarch64-linux,aarch64-darwin (all but linux64 "
+                             "need the 'cross' extra: zig)")
+
+
+def main(args) -> int:
+    from fmpy import read_model_description
+
+    from cosim.results import check_output_folder
+    from fmu import build_fmu, parse_platforms
+
+    try:
+        platforms = parse_platforms(args.platforms)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.out is not None:
+        check_output_folder(args.out, make=False)
+    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version)
+    md = read_model_description(path)
+    interfaces = [name for name, present in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
+                  if present]
+    print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces {', '.join(interfaces)}\n"
+          f"  platforms {', '.join(platforms)}")
+    return 0

@@ -1,0 +1,169 @@
+"""`spherebot simulate`: one scenario with one controller (or over noise seeds); CSV + JSON."""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import EXIT_INTERRUPTED, UsageError
+from .options import StopFlag, resolve_fmu
+
+
+def add_arguments(parser) -> None:
+    """The command's options ("simulate")."""
+    parser.add_argument("--scenario", required=True, metavar="NAME|FILE",
+                        help="nominal, noisy, damping-steps, or a scenario .toml file")
+    parser.add_argument("--controller", required=True, metavar="KIND", help="pd, pd-fnn, pid or pid-fnn")
+    parser.add_argument("--out", required=True, metavar="FILE.csv", help="the CSV to write (sidecar: FILE.json)")
+    parser.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
+    parser.add_argument("--mode", choices=("me", "cs"), default="cs",
+                        help="cs: the FMU's doStep (default); me: the master integrates")
+    parser.add_argument("--substeps", type=int, metavar="N", help="RK4 steps per sampling period (me; default 1)")
+    parser.add_argument("--solver", choices=("rk4", "cvode"),
+                        help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
+    parser.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
+    parser.add_argument("--compiled-controller", action="store_true",
+                        help="step the controller as C generated from its symbolic definition (same numbers, faster)")
+    parser.add_argument("--controller-fmu", metavar="PATH",
+                        help="step this FNNController.fmu (spherebot build-controller-fmu) in place of the Python "
+                             "controller (same numbers)")
+    parser.add_argument("--coupling", choices=("immediate", "delayed"), default="immediate",
+                        help="immediate: the torque from the sample at t acts over [t, t+h] (default, the paper's "
+                             "loop); delayed: over [t+h, t+2h], as a Jacobi master such as libcosim couples FMUs")
+    parser.add_argument("--seeds", metavar="LIST",
+                        help="run one batch over these noise seeds (e.g. 0-63 or 1,2,5); writes FILE_seed<N>.csv")
+
+
+def main(args) -> int:
+    from controller import CONTROLLER_KINDS
+    from cosim.master import run
+    from cosim.results import check_output_path, write_run
+    from cosim.scenario import MAX_SUBSTEPS, load_scenario
+
+    if args.controller not in CONTROLLER_KINDS:
+        raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+    if args.mode == "cs" and (args.substeps is not None or args.solver is not None):
+        raise UsageError(f"--{'substeps' if args.substeps is not None else 'solver'}: means nothing with --mode cs "
+                         "(the FMU's own solver steps; set [plant] solver_step); allowed: with --mode me")
+    if args.substeps is not None and not 1 <= args.substeps <= MAX_SUBSTEPS:
+        raise UsageError(f"--substeps: {args.substeps} is out of range; allowed: an integer from 1 to {MAX_SUBSTEPS}")
+    if args.solver == "cvode" and args.substeps is not None:
+        raise UsageError("--substeps: means nothing with --solver cvode (CVode chooses its steps); allowed: with rk4")
+    if args.log_parameters and (args.compiled_controller or args.controller_fmu):
+        raise UsageError("--log-parameters: a compiled controller keeps the FNN's parameters in C; allowed: without "
+                         "--compiled-controller and --controller-fmu")
+    if args.compiled_controller and args.controller_fmu:
+        raise UsageError("--compiled-controller: means nothing with --controller-fmu (the FMU is compiled); allowed: "
+                         "one of them")
+    if args.log_parameters and not args.controller.endswith("-fnn"):
+        raise UsageError(f"--log-parameters: {args.controller} has no FNN whose parameters could be logged; allowed: "
+                         "with pd-fnn or pid-fnn")
+    args.substeps = 1 if args.substeps is None else args.substeps
+    args.solver = "rk4" if args.solver is None else args.solver
+    from pathlib import Path
+
+    inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu, args.controller_fmu]
+    out = check_output_path(args.out, inputs)
+    scenario = load_scenario(args.scenario)
+    if args.seeds is not None:
+        return _simulate_seeds(args, scenario, out)
+    fmu_path = resolve_fmu(args.fmu)
+    stop = StopFlag().install()
+    try:
+        result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps, solver=args.solver,
+                     log_parameters=args.log_parameters, stop_requested=stop,
+                     compiled_controller=args.compiled_controller, controller_fmu=args.controller_fmu,
+                     coupling=args.coupling)
+    finally:
+        stop.restore()
+    write_run(out, result, fmu_path)
+    if result.failed:
+        print(f"spherebot: error: {result.message}; the {len(result.rows)} rows so far are in {out}, "
+              "flagged in its sidecar", file=sys.stderr)
+        return 1
+    if result.diverged:
+        print(f"spherebot: error: {result.message}; the {len(result.rows)} rows so far are in {out}, "
+              "flagged in its sidecar", file=sys.stderr)
+        return 1
+    if result.interrupted:
+        print(f"spherebot: {result.message}; the {len(result.rows)} rows so far are in {out}, marked incomplete",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"{out}: {len(result.rows)} rows, {scenario.name} with {args.controller} ({args.mode}), "
+          f"{result.wall_time:.2f} s")
+    return 0
+
+
+MAX_SEEDS = 10_000  # runs of one `simulate --seeds`, each its own CSV; larger studies are what `sweep` is for
+
+def _parse_seeds(text: str) -> list[int]:
+    """'1,2,5' or '0-63' (inclusive) or a mix: the noise seeds of a batch, at most MAX_SEEDS."""
+    seeds = []
+    try:
+        for part in text.split(","):
+            if "-" in part.strip()[1:]:
+                low, high = part.split("-", 1)
+                if int(high) - int(low) + 1 + len(seeds) > MAX_SEEDS:  # refused before a huge list is made
+                    raise UsageError(f"--seeds: '{text}' gives more than {MAX_SEEDS} runs; allowed: at most "
+                                     f"{MAX_SEEDS} seeds (a larger study: spherebot sweep, with metrics per case)")
+                seeds.extend(range(int(low), int(high) + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise UsageError(f"--seeds: '{text}' is not allowed; allowed: integers >= 0 like 1,2,5 or 0-63") from None
+    if len(seeds) > MAX_SEEDS:
+        raise UsageError(f"--seeds: '{text}' gives {len(seeds)} runs; allowed: at most {MAX_SEEDS} seeds (a larger "
+                         "study: spherebot sweep, with metrics per case)")
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise UsageError(f"--seeds: '{text}' is not allowed; allowed: distinct integers >= 0 like 1,2,5 or 0-63")
+    return seeds
+
+
+CSV_BYTES_PER_VALUE = 22  # a double's shortest repr and its comma, at most (a sign, 17 digits, '.', 'e-308')
+
+def _check_room(out, scenario, runs: int) -> None:
+    """Refuse, before any run, runs whose CSVs cannot fit on the output's disk."""
+    import shutil
+
+    need = runs * (scenario.steps + 1) * 14 * CSV_BYTES_PER_VALUE
+    free = shutil.disk_usage(out.parent if str(out.parent) else ".").free
+    if need > free:
+        raise UsageError(f"--seeds: {runs} runs of {scenario.steps + 1} rows need up to {need / 2**30:.1f} GiB, and "
+                         f"{out.parent} has {free / 2**30:.1f} GiB free; allowed: fewer seeds or another --out")
+
+
+def _simulate_seeds(args, scenario, out) -> int:
+    """One scenario over several noise seeds, run in lockstep batches (Co-Simulation), each run written as it
+    comes (memory for one batch, not all)."""
+    import dataclasses
+
+    from cosim.batch import run_batches
+    from cosim.results import check_output_path, write_run
+
+    if args.mode != "cs":
+        raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
+    if args.controller_fmu or args.coupling != "immediate":
+        option = "--controller-fmu" if args.controller_fmu else "--coupling"
+        raise UsageError(f"{option}: a batch over --seeds steps the compiled controller and couples immediately; "
+                         "allowed: one run at a time")
+    if args.log_parameters:
+        raise UsageError("--seeds does not log the FNN's parameters; run seeds one at a time for that")
+    seeds = _parse_seeds(args.seeds)
+    from pathlib import Path
+
+    inputs = [args.scenario if Path(args.scenario).exists() else None, args.fmu]
+    for seed in seeds:
+        check_output_path(out.with_name(f"{out.stem}_seed{seed}{out.suffix}"), inputs)
+    _check_room(out, scenario, len(seeds))
+    fmu_path = resolve_fmu(args.fmu)
+    results = run_batches([dataclasses.replace(scenario, seed=s) for s in seeds], args.controller, fmu_path)
+    failed = 0
+    for seed, result in zip(seeds, results):
+        target = out.with_name(f"{out.stem}_seed{seed}{out.suffix}")
+        write_run(target, result, fmu_path)
+        failed += not result.complete
+    print(f"{out.with_name(out.stem + '_seed*' + out.suffix)}: {len(seeds)} runs, {scenario.name} with "
+          f"{args.controller}, {failed} not complete")
+    if failed:
+        print(f"spherebot: error: {failed} of {len(seeds)} runs diverged; see their sidecars", file=sys.stderr)
+        return 1
+    return 0
