@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
-import stat
 import tempfile
 from pathlib import Path
 
+from fmu.files import atomic_write, file_digest, new_file_mode
+
 from .errors import ConfigurationError
 
-__all__ = ["check_output_folder", "check_output_path", "atomic_write", "write_files", "csv_bytes", "write_csv", "write_run", "sidecar_bytes", "sidecar_path",
-           "file_sha256"]
+__all__ = ["check_output_folder", "check_output_path", "atomic_write", "write_files", "csv_bytes", "write_csv",
+           "write_run", "sidecar_bytes", "sidecar_path", "file_sha256"]
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -103,41 +103,6 @@ def check_output_path(path, inputs=(), sidecar: bool = True) -> Path:
     return path
 
 
-def _new_file_mode(path: Path) -> int:
-    """The mode a written file gets: the old file's, or what the umask leaves of rw-rw-rw-."""
-    try:
-        return stat.S_IMODE(os.stat(path).st_mode)
-    except OSError:
-        mask = os.umask(0)
-        os.umask(mask)
-        return 0o666 & ~mask
-
-
-def atomic_write(path, data) -> None:
-    """Write to a temporary file beside `path`, then rename over it: readers never see half a file.
-
-    `data` is bytes, or an iterable of bytes chunks (written as they come, so a large result is never
-    held whole in memory). The file keeps the replaced file's permissions, or gets the umask's.
-    """
-    path = Path(path)
-    mode = _new_file_mode(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            for chunk in ([data] if isinstance(data, (bytes, bytearray)) else data):
-                f.write(chunk)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def write_files(folder, files: dict[str, bytes]) -> None:
     """Write several files into `folder` as one set: all of them new, or (on any failure) all as they were.
 
@@ -149,7 +114,7 @@ def write_files(folder, files: dict[str, bytes]) -> None:
     staged, kept, done = {}, {}, []
     try:
         for name, data in files.items():
-            mode = _new_file_mode(folder / name)
+            mode = new_file_mode(folder / name)
             fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial", dir=folder)
             staged[name] = tmp
             with os.fdopen(fd, "wb") as f:
@@ -203,12 +168,7 @@ def sidecar_path(csv_path) -> Path:
     return csv_path.with_name(csv_path.stem + ".json")
 
 
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+file_sha256 = file_digest  # the one file hash, under the name the sidecar code uses
 
 
 def _versions() -> dict[str, str]:

@@ -8,10 +8,15 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .cache import cache_directory, compiler as _compiler, compiler_identity as _compiler_identity, intact as _intact
+from .cache import cache_directory, compile_shared
+from .cache import compiler as _compiler
+from .cache import compiler_identity as _compiler_identity
+from .cache import intact as _intact
 from .cache import seal as _seal
 from .errors import BuildError
-from .models import PLANT, Model
+from .files import atomic_path, atomic_write
+from .models import Model
+from .plant import PLANT
 
 __all__ = ["BuildError", "FMU_FILENAME", "CFLAGS", "SANITIZE_FLAGS", "PLATFORMS", "cache_directory", "build_fmu",
            "compile_with_zig", "fmu_key", "parse_platforms"]
@@ -104,7 +109,7 @@ def _casadi_version() -> str:
     return installed_version("casadi")
 
 
-def _python_sources(model: Model = PLANT) -> list[tuple[str, Path]]:
+def _python_sources(model: Model) -> list[tuple[str, Path]]:
     """The model's and the build's Python sources: (name, path)."""
     sources = []
     for package in (*model.packages, "fmu"):
@@ -114,14 +119,14 @@ def _python_sources(model: Model = PLANT) -> list[tuple[str, Path]]:
     return sources
 
 
-def _input_paths(standard: Standard, model: Model = PLANT) -> list[Path]:
+def _input_paths(standard: Standard, model: Model) -> list[Path]:
     """Every file a build reads, for the fingerprint."""
     return ([path for _, path in _python_sources(model)]
             + [Path(str(resources.files("fmu").joinpath(f"c/{name}"))) for name in standard.c_sources]
             + [_fmi_header_dir() / name for name in standard.headers])
 
 
-def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2], model: Model = PLANT) -> _Inputs:
+def _inputs(flags: tuple[str, ...], standard: Standard, model: Model) -> _Inputs:
     sources = [(name, path.read_bytes()) for name, path in _python_sources(model)]
     wrapper = b"".join(resources.files("fmu").joinpath(f"c/{name}").read_bytes() for name in standard.c_sources)
     headers = tuple((name, (_fmi_header_dir() / name).read_bytes()) for name in standard.headers)
@@ -129,7 +134,7 @@ def _inputs(flags: tuple[str, ...], standard: Standard = STANDARDS[2], model: Mo
 
 
 
-def _content_key(flags: tuple[str, ...], standard: Standard, model: Model = PLANT) -> str:
+def _content_key(flags: tuple[str, ...], standard: Standard, model: Model) -> str:
     """SHA-256 over the model's name, the sources' contents, the FMI headers, CasADi's version, the compiler
     and the flags."""
     inputs = _inputs(flags, standard, model)
@@ -142,7 +147,7 @@ def _content_key(flags: tuple[str, ...], standard: Standard, model: Model = PLAN
     return h.hexdigest()
 
 
-def _fingerprint(flags: tuple[str, ...], standard: Standard, model: Model = PLANT) -> str:
+def _fingerprint(flags: tuple[str, ...], standard: Standard, model: Model) -> str:
     """Cheap: every input file's path, size and modification time, the compiler's, CasADi's version, the flags."""
     h = hashlib.sha256(model.name.encode() + b"\0")
     compiler = os.path.realpath(_compiler())
@@ -174,9 +179,7 @@ def fmu_key(sanitize: bool = False, fmi_version: int = 2, model: Model = PLANT) 
     key = _content_key(flags, standard, model)
     try:  # best effort: a read-only cache only costs the hashing next time
         memo.parent.mkdir(parents=True, exist_ok=True)
-        partial = memo.with_name(f"{memo.name}.{os.getpid()}.partial")
-        partial.write_text(key + "\n")
-        os.replace(partial, memo)
+        atomic_write(memo, (key + "\n").encode(), sync=False)
     except OSError:
         pass
     return key
@@ -190,7 +193,7 @@ def _guid(key: str) -> str:
 
 
 
-def _write_sources(src: Path, guid: str, standard: Standard, model: Model = PLANT) -> list[str]:
+def _write_sources(src: Path, guid: str, standard: Standard, model: Model) -> list[str]:
     """Generate every C source and header into src; return the names importers must compile."""
     import shutil
 
@@ -243,9 +246,8 @@ def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
         shutil.copyfile(output, library)
 
 
-def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...] = ("linux64",),
-           standard: Standard = STANDARDS[2], model: Model = PLANT) -> None:
-    import subprocess
+def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...], standard: Standard,
+           model: Model) -> None:
     import tempfile
     import zipfile
 
@@ -265,10 +267,7 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
             if platform != "linux64":
                 compile_with_zig(src, platform, library)
                 continue
-            cmd = [_compiler(), *flags, "-I", str(src), "-o", str(library), str(src / "all.c"), "-lm"]
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode != 0:
-                raise BuildError(f"compiling the FMU failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+            compile_shared(src / "all.c", library, flags, what="the FMU", include=src)
         tool = f"spherebot-cosim {_distribution_version()} (CasADi {_casadi_version()})"
         if standard.version == 2:
             description = model_description_xml(guid, dependency_sparsity(model), tool, source_files, model)
@@ -276,14 +275,12 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
             description = model_description_xml_3(guid, dependency_sparsity(model), tool, model)
             (src / "buildDescription.xml").write_bytes(build_description_xml(source_files, model))
         (root / "modelDescription.xml").write_bytes(description)
-        partial = target.with_name(target.name + f".{os.getpid()}.partial")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        with atomic_path(target) as staged, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
             for path in sorted(p for p in root.rglob("*") if p.is_file()):
                 info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
                 info.external_attr = 0o644 << 16
                 info.compress_type = zipfile.ZIP_DEFLATED
                 archive.writestr(info, path.read_bytes())
-        os.replace(partial, target)  # atomic: a reader sees the old FMU or the new one, never half
 
 
 def parse_platforms(text: str) -> tuple[str, ...]:
@@ -350,9 +347,8 @@ def build_fmu(out_dir: str | os.PathLike | None = None, *, sanitize: bool = Fals
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         target = out / model.fmu_filename
-        partial = target.with_name(target.name + f".{os.getpid()}.partial")
-        shutil.copyfile(cached, partial)
-        os.replace(partial, target)
+        with atomic_path(target) as staged:
+            shutil.copyfile(cached, staged)
         return target
     except OSError as exc:
         raise BuildError(f"cannot write the FMU: {exc}") from exc

@@ -24,8 +24,9 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from .errors import BuildError
+from .files import atomic_path, atomic_write, file_digest
 
-__all__ = ["cache_directory", "compiler", "compiler_identity", "file_digest", "install", "intact", "seal",
+__all__ = ["cache_directory", "compile_shared", "compiler", "compiler_identity", "install", "intact", "seal",
            "shared_library", "usable_cache_directory"]
 
 
@@ -77,39 +78,20 @@ def compiler_identity() -> str:
     return _identity(os.path.realpath(compiler()))
 
 
-def file_digest(path) -> str:
-    """SHA-256 of a file's bytes, read in blocks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _seal_path(entry: Path) -> Path:
     return entry.with_name(entry.name + ".sha256")
 
 
 def install(built: Path, target: Path) -> None:
-    """Copy `built` beside `target` under a name of its own, then rename it over `target`: a reader (another
-    process on the same cache) sees the old entry or the new one, never half of one."""
-    fd, staged = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
-    os.close(fd)
-    try:
+    """Copy `built` over `target` atomically: a reader (another process on the same cache) sees the old entry or
+    the new one, never half of one."""
+    with atomic_path(target) as staged:
         shutil.copyfile(built, staged)
-        os.chmod(staged, 0o644)
-        os.replace(staged, target)
-    except BaseException:
-        Path(staged).unlink(missing_ok=True)
-        raise
 
 
 def seal(entry: Path) -> None:
     """Record the entry's SHA-256 beside it (atomically)."""
-    fd, staged = tempfile.mkstemp(prefix=f".{entry.name}.", suffix=".partial", dir=entry.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(file_digest(entry) + "\n")
-    os.replace(staged, _seal_path(entry))
+    atomic_write(_seal_path(entry), (file_digest(entry) + "\n").encode())
 
 
 def intact(entry: Path) -> bool:
@@ -128,6 +110,16 @@ def entry_key(name: str, key_parts: Iterable[bytes | str], flags: tuple[str, ...
         h.update(hashlib.sha256(data).digest())
     h.update(" ".join(flags).encode() + b"\0" + compiler_identity().encode())
     return h.hexdigest()
+
+
+def compile_shared(source: Path, output: Path, flags: tuple[str, ...], what: str, include: Path | None = None,
+                   libraries: tuple[str, ...] = ("-lm",)) -> None:
+    """Compile one C file into a shared library for this machine with the system compiler (every native build
+    of the project goes through here: the FMUs' linux64 binaries, the compiled controller, the batch's loop)."""
+    cmd = [compiler(), *flags, *(["-I", str(include)] if include else []), "-o", str(output), str(source), *libraries]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise BuildError(f"compiling {what} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
 
 
 def shared_library(name: str, key_parts: Iterable[bytes | str], write_sources: Callable[[Path], Path],
@@ -153,10 +145,7 @@ def shared_library(name: str, key_parts: Iterable[bytes | str], write_sources: C
     with tempfile.TemporaryDirectory(prefix=f"spherebot-{name}-") as tmp:
         source = write_sources(Path(tmp))
         built = Path(tmp) / library.name
-        cmd = [compiler(), *flags, "-o", str(built), str(source), *libraries]
-        done = subprocess.run(cmd, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise BuildError(f"compiling {name} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        compile_shared(source, built, flags, what=name, libraries=libraries)
         try:
             install(built, library)
             seal(library)

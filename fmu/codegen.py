@@ -1,67 +1,33 @@
 """C sources of a model: CasADi-generated model functions and the C variable tables.
 
 `model_functions.c` comes from CasADi's code generator; `model_config.h` is written from the
-model's variable table (`fmu.variables` for the plant, `fmu.controller_model` for the
-controller). No physics and no controller is written in C by hand.
+model's variable table (`fmu.plant` for the plant, `fmu.controller_model` for the controller).
+No physics and no controller is written in C by hand; every function here takes the model.
 """
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import casadi as ca
 
-from plant_model import PARAMETER_NAMES, equations
-
-from .variables import INPUTS, OUTPUT_NAMES, STATES
-
-__all__ = ["model_functions", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
+__all__ = ["generate_model_functions", "generate_config_header", "dependency_sparsity"]
 
 _MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
                  "flag": "MINIMUM_FLAG", "built": "MINIMUM_BUILT"}
 
 
-def model_functions() -> dict[str, ca.Function]:
-    """The four Functions the C wrapper calls, all over (x, u, p) with p in PARAMETER_NAMES order.
-
-    model_ode(x, u, p) -> dx; model_outputs(x, u, p) -> y (OUTPUT_NAMES order);
-    model_jacobian(x, u, p) -> d[dx; y]/d[x; u], dense; model_validity(x, p) -> det M.
-    """
-    eom = equations()
-    x = ca.SX.sym("x", len(STATES))
-    u = ca.SX.sym("u", len(INPUTS))
-    p = ca.SX.sym("p", len(PARAMETER_NAMES))
-    dx = eom.ode(x, u, p)
-    R = p[PARAMETER_NAMES.index("R")]
-    outputs = {"omega": eom.output(x, u, p), "pendulum_angle": x[1] - x[0], "linear_speed": R * x[2],
-               "energy": eom.energy(x, p)}
-    y = ca.vertcat(*(outputs[name] for name in OUTPUT_NAMES))
-    jac = ca.densify(ca.jacobian(ca.vertcat(dx, y), ca.vertcat(x, u)))
-    det_m = ca.det(eom.M(x[:2], p))
-    return {
-        "model_ode": ca.Function("model_ode", [x, u, p], [dx], ["x", "u", "p"], ["dx"]),
-        "model_outputs": ca.Function("model_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"]),
-        "model_jacobian": ca.Function("model_jacobian", [x, u, p], [jac], ["x", "u", "p"], ["jac"]),
-        "model_validity": ca.Function("model_validity", [x, p], [det_m], ["x", "p"], ["validity"]),
-    }
-
-
-def generate_model_functions(directory, model=None) -> list[str]:
+def generate_model_functions(directory, model) -> list[str]:
     """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator; return the file names."""
-    import os
-
-    functions = (model.function_set() if model is not None else model_functions()).values()
-    cwd = os.getcwd()
     gen = ca.CodeGenerator("model_functions.c", {"with_header": True})
-    for f in functions:
+    for f in model.function_set().values():
         gen.add(f)
-    try:  # CodeGenerator writes into the current directory
-        os.chdir(directory)
-        gen.generate()
-    finally:
-        os.chdir(cwd)
+    gen.generate(f"{Path(directory)}{os.sep}")  # the prefix: no change of the process's directory
     return ["model_functions.c", "model_functions.h"]
 
 
-def dependency_sparsity(model=None) -> dict[str, dict[str, list[str]]]:
+def dependency_sparsity(model) -> dict[str, dict[str, list[str]]]:
     """Structural dependencies of each derivative and output on states, inputs and parameters.
 
     Returns {unknown name: {"dynamic": [state and input names], "initial": [+ parameter names]}},
@@ -69,9 +35,6 @@ def dependency_sparsity(model=None) -> dict[str, dict[str, list[str]]]:
     are held memory: their dependencies are read from model_outputs over (u, p) alone, its memory
     being no continuous state that a ModelStructure could name.
     """
-    from .models import PLANT
-
-    model = model or PLANT
     fns = model.function_set()
     n_p = fns["model_outputs"].size1_in(2)  # the plant's functions take its physical parameters only
     states, inputs, parameters = model.of("state"), model.of("input"), model.of("parameter")[:n_p]
@@ -101,11 +64,8 @@ def _c_double(value: float) -> str:
     return repr(float(value))
 
 
-def generate_config_header(guid: str, model=None) -> str:
+def generate_config_header(guid: str, model) -> str:
     """model_config.h: sizes, the GUID, start values and per-variable tables, from the variable table."""
-    from .models import PLANT
-
-    model = model or PLANT
     fns = model.function_set()
     sizes = {name: max(getattr(f, name)() for f in fns.values()) for name in ("sz_arg", "sz_res", "sz_iw", "sz_w")}
     variables, states = model.variables, model.of("state")

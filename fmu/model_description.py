@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from .models import PLANT, Model
+from .models import Model
 
 __all__ = ["UNIT_DEFINITIONS", "model_description_xml", "model_description_xml_3", "build_description_xml"]
 
@@ -77,7 +77,7 @@ def _xml_bytes(root) -> bytes:
 
 
 def model_description_xml(guid: str, dependencies: dict, generation_tool: str, source_files: list[str],
-                          model: Model = PLANT) -> bytes:
+                          model: Model) -> bytes:
     """The complete modelDescription.xml: Model Exchange and Co-Simulation (a discrete model: Co-Simulation)."""
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
@@ -129,7 +129,7 @@ def model_description_xml(guid: str, dependencies: dict, generation_tool: str, s
     return _xml_bytes(root)
 
 
-def model_description_xml_3(token: str, dependencies: dict, generation_tool: str, model: Model = PLANT) -> bytes:
+def model_description_xml_3(token: str, dependencies: dict, generation_tool: str, model: Model) -> bytes:
     """The FMI 3.0 modelDescription.xml from the same table: Float64 variables, references by value reference."""
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0", "modelName": model.name, "instantiationToken": token, "description": model.description,
@@ -170,7 +170,7 @@ def model_description_xml_3(token: str, dependencies: dict, generation_tool: str
     return _xml_bytes(root)
 
 
-def build_description_xml(source_files: list[str], model: Model = PLANT) -> bytes:
+def build_description_xml(source_files: list[str], model: Model) -> bytes:
     """sources/buildDescription.xml of an FMI 3.0 source FMU."""
     root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
     configuration = ET.SubElement(root, "BuildConfiguration", {"modelIdentifier": model.name})

@@ -1,9 +1,10 @@
-"""The models this package exports as FMUs: what the engine, the XML writer and the build need of each.
+"""What the engine, the XML writer and the build need of a model this package exports as an FMU.
 
-`PLANT` is the spherical robot (`SphericalRobot.fmu`, Model Exchange and Co-Simulation); `CONTROLLER`
-(`fmu.controller_model`) the paper's sampled controller (`FNNController.fmu`, Co-Simulation only).
-Both go through the same hand-written engine (`c/fmu_core.c`) and wrappers, the same C-header and
-XML generators and the same cached build; only their tables and CasADi functions differ.
+The models themselves are defined beside each other: `fmu.plant.PLANT`, the spherical robot
+(`SphericalRobot.fmu`, Model Exchange and Co-Simulation), and `fmu.controller_model`, the paper's
+sampled controller (`FNNController.fmu`, Co-Simulation only); `fmu.registry` names them. Both go
+through the same hand-written engine (`c/fmu_core.c`) and wrappers, the same C-header and XML
+generators and the same cached build; only their tables and CasADi functions differ.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import Callable
 
 from .variables import Variable
 
-__all__ = ["Model", "PLANT", "model_named"]
+__all__ = ["Model"]
 
 
 @dataclass(frozen=True)
@@ -44,35 +45,3 @@ class Model:
         if "functions" not in self.cache:
             self.cache["functions"] = self.functions()
         return self.cache["functions"]
-
-
-def _plant() -> Model:
-    from . import variables as v
-
-    def functions():
-        from .codegen import model_functions
-
-        return model_functions()
-
-    def defines():
-        return {"SOLVER_STEP_INDEX": v.BY_NAME["solver_step"].index,
-                "SOLVER_TOLERANCE_INDEX": v.BY_NAME["solver_tolerance"].index,
-                "JAC_ROWS": len(v.DERIVATIVES) + len(v.OUTPUTS), "JAC_COLS": len(v.STATES) + len(v.INPUTS)}
-
-    return Model(v.MODEL_NAME, v.VARIABLES, "Spherical rolling robot with a pendulum drive, rolling about one axis "
-                 "(Kayacan et al. 2013); equations of motion derived by CasADi", functions, len(v.STATES), defines,
-                 packages=("plant_model",))
-
-
-PLANT = _plant()
-
-
-def model_named(name: str) -> Model:
-    """'plant' or 'controller' (with the default network shape)."""
-    if name == "plant":
-        return PLANT
-    if name == "controller":
-        from .controller_model import controller_model
-
-        return controller_model()
-    raise ValueError(f"unknown model {name!r}; allowed: plant, controller")

@@ -254,7 +254,7 @@ def test_a_successful_run_replaces_the_output_atomically(workdir, fmu_path):
                       "--out", str(out), "--fmu", str(fmu_path)])
     assert done.returncode == 0, done.stderr
     assert out.read_text().startswith("time,reference,omega,")
-    assert not [p for p in os.listdir(workdir) if p.endswith((".partial", ".probe"))]
+    assert not [p for p in os.listdir(workdir) if ".partial" in p or p.endswith(".probe")]
 
 
 def test_debug_shows_the_traceback(workdir, fmu_path):

@@ -146,4 +146,4 @@ def test_concurrent_first_runs_build_the_helper_safely(fmu_path, tmp_path):
     outputs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outputs
     assert all(out.strip() == "True" for out, _ in outputs)
-    assert not list((tmp_path / "fresh").glob("*.partial"))
+    assert not list((tmp_path / "fresh").rglob("*.partial*"))

@@ -170,7 +170,7 @@ def assert_every_case_in_the_client(client_dir, runs=False):
         assert len(list((client_dir / "res" / "runs").glob("*.csv"))) == n
         meta = json.loads(next((client_dir / "res" / "runs").glob("*.json")).read_text())
         assert meta["fmu"]["path"] == "SphericalRobot.fmu"  # the client's FMU, not a worker's copy
-    assert not list((client_dir / "res").rglob("*.partial"))
+    assert not list((client_dir / "res").rglob("*.partial*"))
 
 
 def test_workers_that_share_no_files_with_the_client(tmp_path, client_dir):

@@ -164,7 +164,7 @@ def test_sigint_writes_the_rows_so_far(fmu_path, tmp_path):
     assert 0 < len(frame) < 400001
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["interrupted"] and not meta["complete"] and meta["rows"] == len(frame)
-    assert not [p for p in os.listdir(tmp_path) if p.endswith(".partial")]
+    assert not [p for p in os.listdir(tmp_path) if ".partial" in p]
 
 
 def test_cvode_in_model_exchange_agrees_with_rk4(fmu_path):

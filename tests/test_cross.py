@@ -30,7 +30,7 @@ def required_functions() -> list[str]:
 @pytest.fixture(scope="module", params=["plant", "controller"])
 def multi_platform_fmu(fmu_cache, request):
     """The plant FMU and the controller FMU, each with all five platforms."""
-    from fmu.models import model_named
+    from fmu.registry import model_named
 
     return build_fmu(platforms=ALL_PLATFORMS, model=model_named(request.param))
 

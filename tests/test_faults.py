@@ -100,7 +100,7 @@ def test_reproduce_stops_on_a_signal_with_the_interrupted_runs_rows(fmu_path, tm
     sidecars = [json.loads(p.read_text()) for p in out.glob("*.json")]
     assert sidecars and all(s["complete"] or s["interrupted"] for s in sidecars)
     assert not (out / "report.md").exists()  # no report from half the runs
-    assert not list(out.glob("*.partial")) and not list(out.glob(".*.partial"))
+    assert not list(out.glob("*.partial*")) and not list(out.glob(".*.partial*"))
 
 
 def test_a_failing_sweep_case_is_recorded_and_the_rest_finish(fmu_path, tmp_path, monkeypatch):

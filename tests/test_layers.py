@@ -50,3 +50,75 @@ def test_the_checker_sees_a_violation(tmp_path):
     (tmp_path / "fmu" / "a.py").write_text("from cosim import master\n")
     (tmp_path / "fmu" / "b.py").write_text("from ..cosim.master import run\nimport numpy\n")
     assert upward_imports("fmu", tmp_path) == ["fmu/a.py imports cosim", "fmu/b.py imports cosim.master"]
+
+
+PACKAGES = ("plant_model", "controller", "fmu", "cosim")
+
+
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """module -> the project's modules it imports, function-level imports included (`from .x import y` counts as
+    importing x and, where y is a module, x.y)."""
+    modules = {}
+    for package in PACKAGES:
+        for path in (root / package).rglob("*.py"):
+            parts = path.relative_to(root).with_suffix("").parts
+            modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    graph = {}
+    for name, path in modules.items():
+        found = set()
+        here = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = here[:len(here) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else [])) if node.level else node.module
+                found.add(target)
+                found.update(f"{target}.{alias.name}" for alias in node.names)
+        graph[name] = {m for m in found if m in modules and m != name}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected groups of more than one module (Tarjan)."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                found.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_modules_import_each_other_in_a_circle():
+    assert cycles(import_graph()) == []
+
+
+def test_the_circle_finder_sees_one_hidden_in_a_function(tmp_path):
+    (tmp_path / "fmu").mkdir()
+    (tmp_path / "fmu" / "__init__.py").write_text("")
+    (tmp_path / "fmu" / "a.py").write_text("from .b import thing\n")
+    (tmp_path / "fmu" / "b.py").write_text("def thing():\n    from . import a\n")
+    for package in PACKAGES[:2] + PACKAGES[3:]:
+        (tmp_path / package).mkdir()
+    assert cycles(import_graph(tmp_path)) == [["fmu.a", "fmu.b"]]

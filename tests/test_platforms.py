@@ -62,7 +62,7 @@ def runner_or_skip(platform):
 def unpacked(request, fmu_cache, tmp_path_factory):
     """(folder, GUID or instantiation token, FMI version, model name) of an unpacked FMU with the three runnable
     binaries: the plant's, or the controller's (whose importer sequence is its own, see tests/importer)."""
-    from fmu.models import model_named
+    from fmu.registry import model_named
 
     version, which = request.param
     model = model_named(which)
@@ -150,7 +150,7 @@ def native_output(unpacked, tmp_path_factory):
 
 def _native(model_name: str, version: int, cache: dict, tmp_path_factory) -> list[str]:
     """The linux64 importer's output for one model and FMI version, after its version line (built once)."""
-    from fmu.models import model_named
+    from fmu.registry import model_named
 
     key = (model_name, version)
     if key not in cache:

@@ -217,12 +217,12 @@ def animate(run_path, out, fps: float = 25.0, speed: float = 1.0, start=None, st
         raise ConfigurationError(f"--from/--to: [{start:g}, {stop:g}] s is not inside the run's times with from < to")
     anim = Animation(read_run(run_path, need_sidecar=True, start=start, stop=stop), fps, speed, start, stop,
                      GIF_MAX_FRAMES if suffix == ".gif" else MAX_FRAMES)
-    partial = out.with_name(f".{out.name}.partial{out.suffix}")
+    from fmu.files import atomic_path
+
     try:
-        (_write_gif if suffix == ".gif" else _write_mp4)(anim, partial, fps, progress)
-        partial.replace(out)
+        with atomic_path(out) as staged:
+            (_write_gif if suffix == ".gif" else _write_mp4)(anim, staged, fps, progress)
     finally:
-        partial.unlink(missing_ok=True)
         pyplot().close(anim.fig)
     width, height = anim.fig.canvas.get_width_height()
     return {"frames": anim.frames, "size": (width, height), "path": out}

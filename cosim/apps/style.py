@@ -32,13 +32,13 @@ def controller_label(kind: str) -> str:
 
 def save_figure(fig, path, close: bool = True) -> Path:
     """Write the figure in the format its suffix names (.png, .svg, .pdf), to a temporary file first."""
+    from fmu.files import atomic_path
+
     path = Path(path)
-    partial = path.with_name(f".{path.name}.partial{path.suffix}")
     try:
-        fig.savefig(partial, format=path.suffix.lstrip(".").lower())
-        partial.replace(path)
+        with atomic_path(path) as staged:
+            fig.savefig(staged, format=path.suffix.lstrip(".").lower())
     finally:
-        partial.unlink(missing_ok=True)
         if close:
             pyplot().close(fig)
     return path

@@ -455,6 +455,8 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
 
     import pandas as pd
 
+    from fmu.files import atomic_path
+
     from ..results import atomic_write
     from .progress import Progress
 
@@ -521,9 +523,8 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     rows = [r for r in rows if r["case"] in wanted]
     frame = pd.DataFrame(rows)
     atomic_write(out / "metrics.csv", frame.to_csv(index=False).encode())
-    parquet_partial = out / "metrics.parquet.partial"
-    frame.to_parquet(parquet_partial, index=False)
-    os.replace(parquet_partial, out / "metrics.parquet")
+    with atomic_path(out / "metrics.parquet") as staged:
+        frame.to_parquet(staged, index=False)
     figure = _figure(out, rows, study) if rows else None
     failed = sum(bool(r.get("failed")) for r in rows)
     return {"cases": len(study.cases), "done": len(rows), "interrupted": interrupted, "figure": figure,
