@@ -21,7 +21,7 @@ SEED = int(os.environ.get("SPHEREBOT_FUZZ_SEED", "2013"))
 @pytest.mark.parametrize("model", ["plant", "controller"])
 def test_random_fmi_call_sequences_under_sanitizers(fmu_cache, model):
     from fmu import build_fmu
-    from fmu.models import model_named
+    from fmu.registry import model_named
 
     sanitized = build_fmu(sanitize=True, model=model_named(model))
     # Leaks: Python's own would drown LeakSanitizer's report; the fuzzer counts the FMU's
