@@ -147,11 +147,24 @@ def running(tmp_path, client_dir, workers=2, tls=None, **kwargs):
         cluster.close()
 
 
-def sweep(client_dir, *args, timeout=600):
-    env = dict(os.environ, SPHEREBOT_CACHE_DIR=str(client_dir / "cache"))
-    return subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", "study.toml", "--out", "res", "--fmu",
-                           "SphericalRobot.fmu", *args], cwd=client_dir, env=env, capture_output=True, text=True,
-                          timeout=timeout)
+def start_sweep(client_dir, *args) -> subprocess.Popen:
+    """The client's sweep in the background, from its folder with its own build cache."""
+    return subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", "study.toml", "--out", "res", "--fmu",
+                             "SphericalRobot.fmu", *args], cwd=client_dir,
+                            env=dict(os.environ, SPHEREBOT_CACHE_DIR=str(client_dir / "cache")),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_cases(client_dir, n: int, seconds: float = 300) -> None:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and len(list((client_dir / "res" / "cases").glob("*.json"))) < n:
+        time.sleep(0.1)
+
+
+def sweep(client_dir, *args, timeout=600) -> subprocess.CompletedProcess:
+    proc = start_sweep(client_dir, *args)
+    out, err = proc.communicate(timeout=timeout)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def _cases(client_dir) -> int:
@@ -185,13 +198,8 @@ def test_a_worker_killed_mid_chunk_loses_no_case(tmp_path, client_dir):
     (client_dir / "short.toml").write_text(SHORT.format(stop=3.0))
     (client_dir / "study.toml").write_text(STUDY.format(draws=8))
     with running(tmp_path, client_dir) as cluster:
-        proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", "study.toml", "--out", "res", "--fmu",
-                                 "SphericalRobot.fmu", "--scheduler", cluster.address, "--chunk", "2"],
-                                cwd=client_dir, env=dict(os.environ, SPHEREBOT_CACHE_DIR=str(client_dir / "cache")),
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and len(list((client_dir / "res" / "cases").glob("*.json"))) < 2:
-            time.sleep(0.1)
+        proc = start_sweep(client_dir, "--scheduler", cluster.address, "--chunk", "2")
+        wait_for_cases(client_dir, 2)
         os.killpg(cluster.workers[0].pid, signal.SIGKILL)  # mid-chunk: no chance to clean up
         _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
@@ -253,13 +261,8 @@ def test_a_scheduler_that_goes_away_ends_the_sweep_and_a_rerun_resumes(tmp_path,
     (client_dir / "short.toml").write_text(SHORT.format(stop=3.0))
     (client_dir / "study.toml").write_text(STUDY.format(draws=8))
     with running(tmp_path, client_dir, workers=1) as cluster:
-        proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", "study.toml", "--out", "res", "--fmu",
-                                 "SphericalRobot.fmu", "--scheduler", cluster.address, "--chunk", "1"],
-                                cwd=client_dir, env=dict(os.environ, SPHEREBOT_CACHE_DIR=str(client_dir / "cache")),
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and len(list((client_dir / "res" / "cases").glob("*.json"))) < 2:
-            time.sleep(0.1)
+        proc = start_sweep(client_dir, "--scheduler", cluster.address, "--chunk", "1")
+        wait_for_cases(client_dir, 2)
         cluster.scheduler.kill()
         _, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, err

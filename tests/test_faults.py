@@ -224,11 +224,12 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path, signum):
-    """Every phase of `reproduce --noise-study` answers a signal: sent while the noise study runs (it used to run
-    on for 15-19 s and exit 0), the command ends with 130 within seconds, and the folder has no report that
-    looks current; an earlier report is kept as report.previous.md."""
+def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path):
+    """Every phase of `reproduce --noise-study` answers a signal: SIGTERM sent while the noise study runs (it used
+    to run on for 15-19 s and exit 0; SIGINT is turned into the same stop request), the command ends with 130
+    within seconds, and the folder has no report that looks current; an earlier report is kept as
+    report.previous.md."""
+    signum = signal.SIGTERM
     out = tmp_path / "out"
     out.mkdir()
     (out / "report.md").write_text("an earlier report\n")

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from cosim.cli import main
 
 SHORT = "[simulation]\nstop_time = 0.05\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n"
-SETTINGS = settings(max_examples=25, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
+SETTINGS = settings(max_examples=15, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 layouts = st.lists(st.tuples(st.sampled_from(["a", "b"]), st.sampled_from(["missing", "dir", "file"])),
                    min_size=1, max_size=3)

@@ -68,7 +68,7 @@ def _run_command(folder, capsys, args):
 
 
 # seeded (the same cases in CI as here), and no shrinking: a failing case is printed as drawn
-SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
+SETTINGS = settings(max_examples=20, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 

@@ -28,21 +28,11 @@ def _parse_sets(text: str) -> tuple[int, int]:
 
 
 def main(args) -> int:
-    from fmpy import read_model_description
-
-    from cosim.results import check_output_folder
-    from fmu import build_fmu, parse_platforms
     from fmu.controller_model import controller_model
 
-    try:
-        platforms = parse_platforms(args.platforms)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    if args.out is not None:
-        check_output_folder(args.out, make=False)
-    model = controller_model(*_parse_sets(args.sets))
-    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version, model=model)
-    md = read_model_description(path)
+    from .build_fmu import build
+
+    path, md, platforms = build(args, controller_model(*_parse_sets(args.sets)))
     print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces CoSimulation\n"
           f"  platforms {', '.join(platforms)}\n  inputs reference, omega_measured; outputs tau, tau_c, tau_n, error, "
           "error_rate; sampled at each doStep's start, held from its end")

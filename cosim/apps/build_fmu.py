@@ -15,7 +15,9 @@ def add_arguments(parser) -> None:
                              "need the 'cross' extra: zig)")
 
 
-def main(args) -> int:
+def build(args, model=None):
+    """(path, model description, platforms): the FMU of `model` (the plant's by default) for the options
+    `--out`, `--rebuild`, `--fmi-version`, `--platforms`, the out folder checked before the build."""
     from fmpy import read_model_description
 
     from cosim.results import check_output_folder
@@ -27,8 +29,13 @@ def main(args) -> int:
         raise UsageError(str(exc)) from None
     if args.out is not None:
         check_output_folder(args.out, make=False)
-    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version)
-    md = read_model_description(path)
+    extra = {} if model is None else {"model": model}
+    path = build_fmu(args.out, rebuild=args.rebuild, platforms=platforms, fmi_version=args.fmi_version, **extra)
+    return path, read_model_description(path), platforms
+
+
+def main(args) -> int:
+    path, md, platforms = build(args)
     interfaces = [name for name, present in (("ModelExchange", md.modelExchange), ("CoSimulation", md.coSimulation))
                   if present]
     print(f"{path}\n  FMI version {md.fmiVersion}\n  GUID {md.guid}\n  interfaces {', '.join(interfaces)}\n"
