@@ -53,6 +53,7 @@ COMMANDS = {  # command -> (arguments before --out, what --out names: a file wit
     "export-system": (lambda i, f: ["export-system", "--scenario", "nominal", "--controller", "pid", "--fmu", f],
                       None),
     "build-fmu": (lambda i, f: ["build-fmu"], None),
+    "build-controller-fmu": (lambda i, f: ["build-controller-fmu"], None),
 }
 
 
@@ -82,7 +83,7 @@ def test_any_out_layout(tmp_path_factory, capsys, inputs, fmu_path, command, par
     assert changed, "a successful command writes something"
 
 
-@pytest.mark.parametrize("command", [["study", "noise", "--seeds", "2"], ["reproduce"]])
+@pytest.mark.parametrize("command", [["study", "noise", "--seeds", "2"], ["reproduce"], ["sweep", "STUDY"]])
 @SETTINGS
 @given(parts=layouts.filter(lambda parts: any(kind == "file" for _, kind in parts)))
 def test_a_long_command_refuses_a_bad_out_before_any_work(tmp_path_factory, capsys, fmu_path, command, parts):
@@ -93,6 +94,10 @@ def test_a_long_command_refuses_a_bad_out_before_any_work(tmp_path_factory, caps
         return  # a usable folder: that is the commands' own tests
     if not any(p.is_file() for p in [out, *out.parents]):
         return
+    if "STUDY" in command:  # the study file lives outside the layout
+        study = tmp_path_factory.mktemp("study") / "study.toml"
+        study.write_text('[study]\nscenario = "nominal"\ncontroller = "pid"\n[grid]\n"plant.zeta" = [0.2, 0.5]\n')
+        command = [str(study) if word == "STUDY" else word for word in command]
     before = _tree(root)
     capsys.readouterr()
     status = main([*command, "--out", str(out), "--fmu", str(fmu_path)])
