@@ -42,6 +42,7 @@ class Controller:
         # x2' = d(e_dot)/dt by the same discrete derivative, for the e_dot centres' law.
         self.error_rate_derivative = Derivative(config.derivative_time_constant)
         self.fnn = FuzzyNeuralNetwork.from_config(config) if config.uses_fnn else None
+        self.on_measurement = config.derivative_on == "measurement"
         self.reset()
 
     def reset(self) -> None:
@@ -64,7 +65,8 @@ class Controller:
     def step(self, reference: float, measurement: float, dt: float) -> StepResult:
         """One sampling period: reference and measurement [rad/s], dt [s]."""
         e = reference - measurement
-        e_dot = self.error_derivative.update(e, dt)
+        # e_dot from e (the paper), or from -measurement: the same while the reference holds, no kick when it steps
+        e_dot = self.error_derivative.update(-measurement if self.on_measurement else e, dt)
         fnn = self.fnn
         tau_n = fnn.output(e, e_dot) if fnn is not None else 0.0
         tau_c = self.law.update(e, e_dot, dt)

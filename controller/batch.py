@@ -64,6 +64,10 @@ class BatchController:
         self.any_dead_zone = bool((self.dead_zone > 0).any())
         self.per_set_widths = np.array([c.width_law == "per-set" for c in configs])[:, None]
         self.any_per_set = bool(self.per_set_widths.any())
+        self.on_measurement = np.array([c.derivative_on == "measurement" for c in configs])
+        self.any_on_measurement = bool(self.on_measurement.any())
+        self.discrete = np.array([c.learning_law == "discrete" for c in configs])
+        self.any_discrete = bool(self.discrete.any())
         self._templates = [FuzzyNeuralNetwork.from_config(c) for c in configs]
         self.reset()
 
@@ -74,6 +78,7 @@ class BatchController:
         self.centres_b = np.array([x.centres_b for x in t])
         self.widths_b = np.array([x.widths_b for x in t])
         self.consequents = np.zeros((self.n, t[0].n_a * t[0].n_b))
+        self._inputs = None  # (x1, x2) of the last FNN step, which the discrete law's sets follow
         self.integral = np.zeros(self.n)
         self._e_prev = None
         self._e_dot_value = np.zeros(self.n)
@@ -91,9 +96,15 @@ class BatchController:
 
     def step(self, reference, measurement, dt):
         e = reference - measurement
-        e_dot = self._derivative(e, self._e_prev, self._e_dot_value, dt)
-        self._e_prev, self._e_dot_value = e, e_dot
+        derivative_input = np.where(self.on_measurement, -measurement, e) if self.any_on_measurement else e
+        e_dot = self._derivative(derivative_input, self._e_prev, self._e_dot_value, dt)
+        self._e_prev, self._e_dot_value = derivative_input, e_dot
         if self.uses_fnn:
+            if self.any_discrete and self._inputs is not None:  # FuzzyNeuralNetwork.output's following
+                law = self.discrete[:, None]
+                self.centres_a = np.where(law, self.centres_a + (e - self._inputs[0])[:, None], self.centres_a)
+                self.centres_b = np.where(law, self.centres_b + (e_dot - self._inputs[1])[:, None], self.centres_b)
+            self._inputs = (e, e_dot)
             bar_a = _normalized(e, self.centres_a, self.widths_a)
             bar_b = _normalized(e_dot, self.centres_b, self.widths_b)
             f = self.consequents.reshape(self.n, bar_a.shape[1], bar_b.shape[1])
@@ -137,6 +148,34 @@ class BatchController:
                 now[frozen] = old[frozen]
 
     def _adapt_sets(self, centres, widths, x, x_dot, gain, dt):
+        if self.any_discrete:
+            euler_c, euler_s = centres.copy(), widths.copy()
+            self._euler_sets(euler_c, euler_s, x, x_dot, gain, dt)
+            self._step_sets(centres, widths, x, gain, dt)
+            law = self.discrete[:, None]
+            centres[...] = np.where(law, centres, euler_c)
+            widths[...] = np.where(law, widths, euler_s)
+        else:
+            self._euler_sets(centres, widths, x, x_dot, gain, dt)
+
+    def _step_sets(self, centres, widths, x, gain, dt):
+        """The discrete law of `controller.fnn` for every run, in the scalar code's order of operations."""
+        floor = self.sigma_floor
+        contraction = (1.0 - dt * gain)[:, None]
+        shift = (2.0 * dt * gain)[:, None]
+        s = x[:, None] - centres
+        n = s / widths
+        target = n * n + shift
+        positive = target > 0.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sigma_new = np.where(positive, np.abs(s * contraction) / np.sqrt(np.where(positive, target, 1.0)), 0.0)
+        ok = positive & (floor <= sigma_new) & (sigma_new <= SIGMA_CEILING)
+        feasible = (contraction[:, 0] > 0.0) & ok.all(axis=1)
+        g = gain[:, None]
+        centres[...] = np.where(feasible[:, None], centres + dt * (s * g), centres)
+        widths[...] = np.where(feasible[:, None], sigma_new, widths)
+
+    def _euler_sets(self, centres, widths, x, x_dot, gain, dt):
         floor = self.sigma_floor
         s = x[:, None] - centres
         s_sq = np.maximum((s * s).sum(axis=1)[:, None], floor * floor)

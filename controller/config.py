@@ -6,15 +6,31 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields
 
-__all__ = ["CONTROLLER_KINDS", "WIDTH_LAWS", "ControllerConfig", "ControllerConfigError"]
+__all__ = ["CONTROLLER_KINDS", "DERIVATIVE_INPUTS", "LEARNING_LAWS", "WIDTH_LAWS", "ControllerConfig",
+           "ControllerConfigError"]
 
 CONTROLLER_KINDS = ("pd", "pd-fnn", "pid", "pid-fnn")
 WIDTH_LAWS = ("printed", "per-set")
-_CHOICES = {"kind": CONTROLLER_KINDS, "width_law": WIDTH_LAWS}
+DERIVATIVE_INPUTS = ("error", "measurement")
+LEARNING_LAWS = ("euler", "discrete")
+_CHOICES = {"kind": CONTROLLER_KINDS, "width_law": WIDTH_LAWS, "derivative_on": DERIVATIVE_INPUTS,
+            "learning_law": LEARNING_LAWS}
 
 
 class ControllerConfigError(ValueError):
-    """A controller setting is outside its allowed range."""
+    """A controller setting is outside its allowed range; `key` names the setting, `allowed` what it may be."""
+
+    def __init__(self, key: str, value, problem: str, allowed: str):
+        self.key, self.value, self.problem, self.allowed = key, value, problem, allowed
+        super().__init__(f"controller setting {key!r}: {value!r} {problem}; allowed: {allowed}")
+
+    def __reduce__(self):  # pickled across processes with its fields, not its message
+        return type(self), (self.key, self.value, self.problem, self.allowed)
+
+    @property
+    def detail(self) -> str:
+        """The message without the setting's name, for callers that name it their own way."""
+        return f"{self.value!r} {self.problem}; allowed: {self.allowed}"
 
 
 def _setting(default, rule: str, doc: str, upper: float | None = None):
@@ -63,7 +79,18 @@ class ControllerConfig:
         ``printed``: the paper's sigma_i' = -(sigma_i + sigma_i^3 / s's) alpha sgn(tau_c), s's summed
         over the input's sets. ``per-set``: sigma_i' = -(sigma_i + sigma_i^3 / s_i^2) alpha sgn(tau_c),
         which gives the identity N_i N_i' = alpha sgn(tau_c) that the proof of Theorem 1 uses for
-        every set (opt-in). Both floor the squared distance at sigma_floor^2.
+        every set (opt-in). Both floor the squared distance at sigma_floor^2. Applies to
+        ``learning_law = "euler"``.
+    derivative_on : str
+        ``error``: e_dot is the derivative of e = reference - measurement (the paper's PD law; a
+        reference step kicks it by step/dt). ``measurement``: e_dot is the derivative of
+        -measurement, the textbook way to avoid that kick (opt-in); equal to the paper's while the
+        reference is constant. Both the PD law and the FNN's input x2 use it.
+    learning_law : str
+        ``euler``: Theorem 1's continuous-time laws stepped by explicit Euler (every run so far).
+        ``discrete``: the sampled-loop law of `controller.fnn` (`FuzzyNeuralNetwork.adapt`'s
+        discrete form) that keeps the normalized firing strengths through each step, so that
+        tau_n moves by exactly -dt alpha sgn(tau_c) and tau_c slides (opt-in).
     """
 
     kind: str = _setting("pid-fnn", "kind", "controller kind")
@@ -81,6 +108,8 @@ class ControllerConfig:
     sigma_floor: float = _setting(1e-3, "positive", "smallest membership width", 1e3)
     learning_dead_zone: float = _setting(0.0, "non-negative", "no adaptation while |tau_c| is below this", 1e6)
     width_law: str = _setting("printed", "width_law", "membership width adaptation law")
+    derivative_on: str = _setting("error", "derivative_on", "the signal the derivative acts on")
+    learning_law: str = _setting("euler", "learning_law", "time discretization of the learning laws")
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -88,28 +117,28 @@ class ControllerConfig:
             rule = f.metadata["rule"]
             if rule in _CHOICES:
                 if not isinstance(value, str) or value not in _CHOICES[rule]:
-                    raise ControllerConfigError(
-                        f"controller setting {f.name!r}: {value!r} is unknown; allowed: {', '.join(_CHOICES[rule])}")
+                    raise ControllerConfigError(f.name, value, "is unknown", ", ".join(_CHOICES[rule]))
                 continue
             if rule == "count":
                 if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 1 <= value <= 50:
-                    raise ControllerConfigError(
-                        f"controller setting {f.name!r}: {value!r} is out of range; allowed: an integer from 1 to 50")
+                    raise ControllerConfigError(f.name, value, "is out of range", "an integer from 1 to 50")
                 object.__setattr__(self, f.name, int(value))
                 continue
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-                raise ControllerConfigError(
-                    f"controller setting {f.name!r}: {value!r} is not a finite number; allowed: a finite real number")
+                raise ControllerConfigError(f.name, value, "is not a finite number", "a finite real number")
             if rule == "positive" and not value > 0:
-                raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: > 0")
+                raise ControllerConfigError(f.name, value, "is out of range", "> 0")
             if rule == "non-negative" and not value >= 0:
-                raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: >= 0")
+                raise ControllerConfigError(f.name, value, "is out of range", ">= 0")
             upper = f.metadata["upper"]
             if upper is not None and value > upper:
                 low = "> 0" if rule == "positive" else ">= 0"
-                raise ControllerConfigError(f"controller setting {f.name!r}: {value!r} is out of range; allowed: "
-                                            f"{low} and <= {upper:g}")
+                raise ControllerConfigError(f.name, value, "is out of range", f"{low} and <= {upper:g}")
             object.__setattr__(self, f.name, float(value))
+        if self.learning_law == "discrete" and self.width_law != "printed":
+            raise ControllerConfigError("width_law", self.width_law, "applies to learning_law 'euler' only",
+                                        "printed (the default) with learning_law 'discrete', which has its own "
+                                        "width step")
 
     @property
     def uses_fnn(self) -> bool:

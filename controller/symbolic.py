@@ -18,13 +18,17 @@ from __future__ import annotations
 from .config import ControllerConfig
 from .fnn import SIGMA_CEILING, FuzzyNeuralNetwork
 
-__all__ = ["SETTING_NAMES", "initial_state", "settings_vector", "state_layout", "step_function"]
+__all__ = ["SETTING_NAMES", "initial_state", "settings_vector", "state_layout", "state_size", "step_function"]
 
-# The numeric settings, in the order of p; the last two are the controller kind as 0/1 flags.
+# The numeric settings, in the order of p; then the choices as 0/1 flags: the width law, the kind, the
+# derivative's input and the learning law's discretization.
 SETTING_NAMES = ("k_p", "k_d", "pi_proportional", "pi_integral", "learning_rate", "delta", "derivative_time_constant",
-                 "sigma_floor", "learning_dead_zone", "per_set_widths", "uses_fnn", "uses_integral")
-_MEMORY = ("integral", "e_previous", "e_dot", "have_e", "e_dot_previous", "e_ddot", "have_e_dot", "tau_previous",
-           "have_tau", "max_abs_tau_rate")
+                 "sigma_floor", "learning_dead_zone", "per_set_widths", "uses_fnn", "uses_integral",
+                 "derivative_on_measurement", "discrete_learning")
+# derivative_input_previous: the last input of the e_dot derivative (e, or -measurement with derivative_on = measurement)
+# error_previous: e at the FNN's last step, which the discrete law's e sets follow (e_dot_previous serves e_dot's)
+_MEMORY = ("integral", "derivative_input_previous", "e_dot", "have_e", "e_dot_previous", "e_ddot", "have_e_dot",
+           "tau_previous", "have_tau", "max_abs_tau_rate", "error_previous")
 
 
 def state_layout(n_a: int, n_b: int) -> dict[str, slice]:
@@ -38,10 +42,17 @@ def state_layout(n_a: int, n_b: int) -> dict[str, slice]:
     return layout
 
 
+def state_size(n_a: int, n_b: int) -> int:
+    """The length of z."""
+    return max(part.stop for part in state_layout(n_a, n_b).values())
+
+
 def settings_vector(config: ControllerConfig) -> list[float]:
     values = {name: getattr(config, name) for name in SETTING_NAMES[:9]}
     values.update(per_set_widths=float(config.width_law == "per-set"), uses_fnn=float(config.uses_fnn),
-                  uses_integral=float(config.uses_integral))
+                  uses_integral=float(config.uses_integral),
+                  derivative_on_measurement=float(config.derivative_on == "measurement"),
+                  discrete_learning=float(config.learning_law == "discrete"))
     return [float(values[name]) for name in SETTING_NAMES]
 
 
@@ -49,7 +60,7 @@ def initial_state(config: ControllerConfig) -> list[float]:
     """z of a fresh controller: the FNN's initial parameters, f = 0, no samples seen."""
     fnn = FuzzyNeuralNetwork.from_config(config)
     layout = state_layout(fnn.n_a, fnn.n_b)
-    z = [0.0] * layout["max_abs_tau_rate"].stop
+    z = [0.0] * state_size(fnn.n_a, fnn.n_b)
     z[layout["c_a"]], z[layout["sigma_a"]] = fnn.centres_a, fnn.widths_a
     z[layout["c_b"]], z[layout["sigma_b"]] = fnn.centres_b, fnn.widths_b
     return z
@@ -60,7 +71,7 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
     import casadi as ca
 
     layout = state_layout(n_a, n_b)
-    z = ca.SX.sym("z", layout["max_abs_tau_rate"].stop)
+    z = ca.SX.sym("z", state_size(n_a, n_b))
     reference, measurement, dt = ca.SX.sym("reference"), ca.SX.sym("measurement"), ca.SX.sym("dt")
     p = ca.SX.sym("p", len(SETTING_NAMES))
     s = {n: p[k] for k, n in enumerate(SETTING_NAMES)}
@@ -93,9 +104,15 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
         return [w / norm for w in weights]
 
     e = reference - measurement
-    e_dot = derivative(e, one["e_previous"], one["e_dot"], one["have_e"])
-    bar_a = memberships(e, part["c_a"], part["sigma_a"])
-    bar_b = memberships(e_dot, part["c_b"], part["sigma_b"])
+    derivative_input = select(s["derivative_on_measurement"], -measurement, e)
+    e_dot = derivative(derivative_input, one["derivative_input_previous"], one["e_dot"], one["have_e"])
+    # the discrete law's sets follow the input's move since the FNN's last step (FuzzyNeuralNetwork.output)
+    follows = ca.logic_and(s["discrete_learning"], one["have_e_dot"])
+    moved_a, moved_b = e - one["error_previous"], e_dot - one["e_dot_previous"]
+    centres_a = [select(follows, c + moved_a, c) for c in part["c_a"]]
+    centres_b = [select(follows, c + moved_b, c) for c in part["c_b"]]
+    bar_a = memberships(e, centres_a, part["sigma_a"])
+    bar_b = memberships(e_dot, centres_b, part["sigma_b"])
     f = part["f"]
     tau_n_fnn, index = ca.SX(0.0), 0
     for a in bar_a:
@@ -142,8 +159,34 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
             new_s.append(select(sigma_new > SIGMA_CEILING, SIGMA_CEILING, select(sigma_new < floor, floor, sigma_new)))
         return new_c, new_s
 
-    new_ca, new_sa = adapt_sets(part["c_a"], part["sigma_a"], e, e_dot)
-    new_cb, new_sb = adapt_sets(part["c_b"], part["sigma_b"], e_dot, e_ddot)
+    def step_sets(centres, widths, x):  # the discrete law, as FuzzyNeuralNetwork._step_sets
+        floor = s["sigma_floor"]
+        contraction = 1.0 - dt * gain
+        shift = 2.0 * dt * gain
+        feasible = contraction > 0.0
+        steps = []
+        for c, sigma in zip(centres, widths):
+            s_k = x - c
+            n = s_k / sigma
+            target = n * n + shift
+            positive = target > 0.0
+            sigma_new = select(positive, ca.fabs(s_k * contraction) / ca.sqrt(select(positive, target, 1.0)), 0.0)
+            feasible = ca.logic_and(feasible, ca.logic_and(positive, ca.logic_and(floor <= sigma_new,
+                                                                                  sigma_new <= SIGMA_CEILING)))
+            steps.append((c, sigma, s_k, sigma_new))
+        new_c = [select(feasible, c + dt * (s_k * gain), c) for c, _, s_k, _ in steps]
+        new_s = [select(feasible, sigma_new, sigma) for _, sigma, _, sigma_new in steps]
+        return new_c, new_s
+
+    def learn_sets(centres, widths, x, x_dot):
+        euler_c, euler_s = adapt_sets(centres, widths, x, x_dot)
+        discrete_c, discrete_s = step_sets(centres, widths, x)
+        law = s["discrete_learning"]
+        return ([select(law, d, e_) for d, e_ in zip(discrete_c, euler_c)],
+                [select(law, d, e_) for d, e_ in zip(discrete_s, euler_s)])
+
+    new_ca, new_sa = learn_sets(centres_a, part["sigma_a"], e, e_dot)
+    new_cb, new_sb = learn_sets(centres_b, part["sigma_b"], e_dot, e_ddot)
     learns = ca.logic_and(s["uses_fnn"], ca.fabs(tau_c) >= s["learning_dead_zone"])
 
     def learned(new, old):
@@ -152,15 +195,16 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
     rate = ca.fabs(tau - one["tau_previous"]) / dt
     grows = ca.logic_and(one["have_tau"], ca.logic_or(rate > one["max_abs_tau_rate"], rate != rate))
     memory = {
-        "integral": integral, "e_previous": e, "e_dot": e_dot, "have_e": ca.SX(1.0),
+        "integral": integral, "derivative_input_previous": derivative_input, "e_dot": e_dot, "have_e": ca.SX(1.0),
         "e_dot_previous": select(s["uses_fnn"], e_dot, one["e_dot_previous"]),
         "e_ddot": select(s["uses_fnn"], e_ddot, one["e_ddot"]),
         "have_e_dot": select(s["uses_fnn"], 1.0, one["have_e_dot"]),
         "tau_previous": tau, "have_tau": ca.SX(1.0),
         "max_abs_tau_rate": select(grows, rate, one["max_abs_tau_rate"]),
+        "error_previous": select(s["uses_fnn"], e, one["error_previous"]),
     }
-    z_next = ca.vertcat(*learned(new_ca, part["c_a"]), *learned(new_sa, part["sigma_a"]),
-                        *learned(new_cb, part["c_b"]), *learned(new_sb, part["sigma_b"]), *learned(new_f, f),
+    z_next = ca.vertcat(*learned(new_ca, centres_a), *learned(new_sa, part["sigma_a"]),
+                        *learned(new_cb, centres_b), *learned(new_sb, part["sigma_b"]), *learned(new_f, f),
                         *[memory[n] for n in _MEMORY])
     return ca.Function(name, [z, reference, measurement, dt, p], [z_next, tau, tau_c, tau_n, e, e_dot],
                        ["z", "reference", "measurement", "dt", "p"],

@@ -10,7 +10,7 @@ from __future__ import annotations
 import ctypes
 
 from controller import ControllerConfig, StepResult
-from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout
+from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout, state_size
 
 __all__ = ["CompiledController", "Theorem1Check"]
 
@@ -40,7 +40,7 @@ class CompiledController(Theorem1Check):
         self._step = self._library.controller_step
         self._step.restype = ctypes.c_int
         self._layout = state_layout(config.n_error_sets, config.n_error_rate_sets)
-        n = self._layout["max_abs_tau_rate"].stop
+        n = state_size(config.n_error_sets, config.n_error_rate_sets)
         self._z = [(ctypes.c_double * n)(), (ctypes.c_double * n)()]  # now and next, swapped each step
         self._p = (ctypes.c_double * len(SETTING_NAMES))(*settings_vector(config))
         self._in = (ctypes.c_double * 3)()  # reference, measurement, dt

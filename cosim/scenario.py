@@ -222,8 +222,7 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
     try:
         RobotParameters(**{k: v for k, v in plant.items() if k in PARAMETER_NAMES})
     except ParameterError as exc:
-        key = str(exc).split("'")[1]
-        raise r.fail(f"[plant] {key}", str(exc).split(": ", 1)[1]) from None
+        raise r.fail(f"[plant] {exc.key}", exc.detail) from None
 
     initial = {k: r.real("initial", k, v) for k, v in data.get("initial", {}).items()}
     for key, value in initial.items():
@@ -246,8 +245,7 @@ def parse_scenario(data: dict, name: str, source: str) -> Scenario:
     try:
         ControllerConfig(**controller)
     except ControllerConfigError as exc:
-        key = str(exc).split("'")[1]
-        raise r.fail(f"[controller] {key}", str(exc).split(": ", 1)[1]) from None
+        raise r.fail(f"[controller] {exc.key}", exc.detail) from None
     except TypeError as exc:  # e.g. an int setting given a table
         raise r.fail("[controller]", str(exc)) from None
 

@@ -6,7 +6,8 @@ are `ControllerConfig`'s. This module lays them out for `FNNController.fmu`:
 
 - inputs `reference` and `omega_measured` [rad/s]; outputs `tau`, `tau_c`, `tau_n` [N.m], `error`
   [rad/s] and `error_rate` [rad/s2]; every numeric setting a parameter, the kind as the flags
-  `uses_fnn` and `uses_integral`, the width law as `per_set_widths`; the network's shape (I x J
+  `uses_fnn` and `uses_integral`, the width law as `per_set_widths`, `derivative_on` and `learning_law` as
+  `derivative_on_measurement` and `discrete_learning`; the network's shape (I x J
   membership functions, `n_error_sets` and `n_error_rate_sets`) is fixed when the FMU is built:
   parameters with min = max = the built value (3 x 3 is `FNNController`, others carry their shape
   in the model's name);
@@ -28,7 +29,7 @@ from __future__ import annotations
 import functools
 
 from controller import ControllerConfig
-from controller.symbolic import SETTING_NAMES, state_layout, step_function
+from controller.symbolic import SETTING_NAMES, state_layout, state_size, step_function
 
 from .models import Model
 from .variables import Variable
@@ -52,20 +53,25 @@ _OUTPUTS = {"tau": ("N.m", "torque command tau = tau_c - tau_n, held from the en
 _PARAMETER_UNITS = {"k_p": "N.m.s/rad", "k_d": "N.m.s2/rad", "pi_proportional": "1", "pi_integral": "1/s",
                     "learning_rate": "N.m/s", "delta": "N.m", "derivative_time_constant": "s", "sigma_floor": "1",
                     "learning_dead_zone": "N.m", "per_set_widths": "1", "uses_fnn": "1", "uses_integral": "1",
-                    "error_range": "rad/s", "error_rate_range": "rad/s2", "n_error_sets": "1",
+                    "derivative_on_measurement": "1", "discrete_learning": "1", "error_range": "rad/s", "error_rate_range": "rad/s2", "n_error_sets": "1",
                     "n_error_rate_sets": "1"}
 _FLAGS = {"per_set_widths": "1: the per-set width law; 0: the printed one (width_law)",
           "uses_fnn": "1: the FNN acts and learns (kinds pd-fnn, pid-fnn); 0: the conventional controller alone",
-          "uses_integral": "1: PID, the PI block in series with PD (kinds pid, pid-fnn); 0: PD"}
+          "uses_integral": "1: PID, the PI block in series with PD (kinds pid, pid-fnn); 0: PD",
+          "derivative_on_measurement": "1: e_dot from -omega_measured (no kick at reference steps); 0: from e "
+                                       "(derivative_on)",
+          "discrete_learning": "1: the discrete-time learning law that keeps W through each step; 0: Theorem 1's "
+                               "laws by explicit Euler (learning_law)"}
 # z's parts: variable name prefix, unit
 _MEMORY = {"c_a": ("fnn.error_centre", "rad/s"), "sigma_a": ("fnn.error_width", "rad/s"),
            "c_b": ("fnn.error_rate_centre", "rad/s2"), "sigma_b": ("fnn.error_rate_width", "rad/s2"),
            "f": ("fnn.consequent", "N.m"), "integral": ("memory.integral", "N.m.s"),
-           "e_previous": ("memory.error_previous", "rad/s"), "e_dot": ("memory.error_rate", "rad/s2"),
+           "derivative_input_previous": ("memory.derivative_input_previous", "rad/s"), "e_dot": ("memory.error_rate", "rad/s2"),
            "have_e": ("memory.has_error", "1"), "e_dot_previous": ("memory.error_rate_previous", "rad/s2"),
            "e_ddot": ("memory.error_acceleration", "rad/s3"), "have_e_dot": ("memory.has_error_rate", "1"),
            "tau_previous": ("memory.tau_previous", "N.m"), "have_tau": ("memory.has_tau", "1"),
-           "max_abs_tau_rate": ("memory.max_abs_tau_rate", "N.m/s")}
+           "max_abs_tau_rate": ("memory.max_abs_tau_rate", "N.m/s"),
+           "error_previous": ("memory.error_previous", "rad/s")}
 
 
 def parameter_values(config: ControllerConfig) -> dict[str, float]:
@@ -123,7 +129,7 @@ def _table(n_a: int, n_b: int) -> tuple[tuple[Variable, ...], int]:
                 description=f"controller memory ({part}), from the parameters at initialization, then each doStep")
     add(name="time", kind="independent", index=0, causality="independent", variability="continuous", initial=None,
         start=None, unit="s", description="simulation time (read only)")
-    n_memory = layout["max_abs_tau_rate"].stop
+    n_memory = state_size(n_a, n_b)
     return tuple(rows), n_memory
 
 

@@ -14,7 +14,19 @@ __all__ = ["ParameterError", "RobotParameters", "PARAMETER_NAMES", "DEFAULT_PARA
 
 
 class ParameterError(ValueError):
-    """A physical parameter is outside its allowed range."""
+    """A physical parameter is outside its allowed range; `key` names it, `allowed` says what it may be."""
+
+    def __init__(self, key: str, value, problem: str, allowed: str):
+        self.key, self.value, self.problem, self.allowed = key, value, problem, allowed
+        super().__init__(f"parameter {key!r}: {value!r} {problem}; allowed: {allowed}")
+
+    def __reduce__(self):  # pickled across processes with its fields, not its message
+        return type(self), (self.key, self.value, self.problem, self.allowed)
+
+    @property
+    def detail(self) -> str:
+        """The message without the parameter's name, for callers that name it their own way."""
+        return f"{self.value!r} {self.problem}; allowed: {self.allowed}"
 
 
 def _param(default: float, unit: str, description: str, minimum: str) -> float:
@@ -80,13 +92,13 @@ class RobotParameters:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise ParameterError(f"parameter {f.name!r}: {value!r} is not a number; allowed: a finite real number")
+                raise ParameterError(f.name, value, "is not a number", "a finite real number")
             if not math.isfinite(value):
-                raise ParameterError(f"parameter {f.name!r}: {value!r} is not finite; allowed: a finite real number")
+                raise ParameterError(f.name, value, "is not finite", "a finite real number")
             if f.metadata["minimum"] == "positive" and not value > 0:
-                raise ParameterError(f"parameter {f.name!r}: {value!r} is out of range; allowed: > 0 {f.metadata['unit']}")
+                raise ParameterError(f.name, value, "is out of range", f"> 0 {f.metadata['unit']}")
             if f.metadata["minimum"] == "non-negative" and not value >= 0:
-                raise ParameterError(f"parameter {f.name!r}: {value!r} is out of range; allowed: >= 0 {f.metadata['unit']}")
+                raise ParameterError(f.name, value, "is out of range", f">= 0 {f.metadata['unit']}")
             object.__setattr__(self, f.name, float(value))
 
     def as_vector(self) -> list[float]:

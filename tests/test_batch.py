@@ -52,6 +52,16 @@ def test_every_kind_in_a_batch_equals_its_single_run(fmu_path, kind):
     _assert_same_runs(run_batch(scenarios, kind, fmu_path), [run(s, kind, fmu_path, "cs") for s in scenarios])
 
 
+def test_the_opt_in_derivative_and_learning_law_in_a_batch_equal_single_runs(fmu_path):
+    """derivative_on = "measurement" and learning_law = "discrete" (and both), mixed with the defaults in one batch."""
+    noisy, steps = load_scenario("noisy"), load_scenario("damping-steps")
+    scenarios = [dataclasses.replace(noisy, seed=4, controller={"learning_law": "discrete"}),
+                 dataclasses.replace(steps, controller={"derivative_on": "measurement"}),
+                 dataclasses.replace(steps, controller={"derivative_on": "measurement", "learning_law": "discrete"}),
+                 steps]
+    _assert_same_runs(run_batch(scenarios, "pid-fnn", fmu_path), [run(s, "pid-fnn", fmu_path, "cs") for s in scenarios])
+
+
 def test_noisy_runs_are_chaotic_yet_the_batch_equals_them(fmu_path):
     """A 1e-15 change of the noise moves a noisy PID + FNN trajectory by ~1e-2; the batch still gives every bit."""
     base = load_scenario("noisy")

@@ -280,8 +280,9 @@ def test_pid_law_without_integral_is_pd():
     assert law.update(0.5, 3.0, 1e-3) == pytest.approx(2.0 * 0.5 + 0.1 * 3.0)
 
 
+# The Euler steps of Theorem 1's laws (learning_law "euler"); the discrete law passes the same test.
 SLIDING_FINDINGS = {
-    "printed": "finding: the discrete laws leave the sliding band (measured: |tau_c| peaks at 3.6 eta after "
+    "printed": "finding: the printed laws stepped by explicit Euler leave the sliding band (measured: |tau_c| peaks at 3.6 eta after "
                "reaching it). The proof needs N_Ai N_Ai' = alpha sgn(tau_c) for every set, so that W' = 0; with "
                "s_A's_A summed over the sets, as printed, the laws give N_Ai N_Ai' = alpha sgn(tau_c) s_Ai^2 / s_A's_A, "
                "the widths drift to the floor and W' kicks tau_c out",
@@ -293,13 +294,17 @@ SLIDING_FINDINGS = {
 }
 
 
-@pytest.mark.parametrize("width_law", [pytest.param(law, marks=pytest.mark.xfail(strict=True, reason=reason))
-                                       for law, reason in SLIDING_FINDINGS.items()])
-def test_theorem1_sliding_is_maintained_after_reaching(width_law):
+@pytest.mark.parametrize("width_law, learning_law",
+                         [pytest.param(law, "euler", marks=pytest.mark.xfail(strict=True, reason=reason))
+                          for law, reason in SLIDING_FINDINGS.items()] + [("printed", "discrete")])
+def test_theorem1_sliding_is_maintained_after_reaching(width_law, learning_law):
+    """After reaching the band, |tau_c| stays below eta + h (alpha + B): the discrete law's invariant band
+    (controller/fnn.py derives it), 1 % above eta at h = 1 ms."""
     rng = np.random.default_rng(0)
     alpha, B, dt, delta = 1.0, 0.5, 1e-3, 0.05
     fnn = FuzzyNeuralNetwork(sorted(rng.uniform(-1, 1, 3)), rng.uniform(0.3, 2, 3), sorted(rng.uniform(-2, 2, 3)),
-                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3, width_law=width_law)
+                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3, width_law=width_law,
+                             learning_law=learning_law)
     fnn.consequents = list(rng.uniform(-1, 1, 9))
     eta = delta * (alpha + B) / (alpha - B)
     history = []
@@ -310,7 +315,94 @@ def test_theorem1_sliding_is_maintained_after_reaching(width_law):
         history.append(abs(tau_c))
     history = np.array(history)
     reached = int(np.argmax(history < eta))
-    assert history[reached:].max() < 1.05 * eta
+    assert history[reached:].max() < eta + dt * (alpha + B)
+
+
+def _discrete_fnn(rng, alpha=1.0, delta=0.05):
+    fnn = FuzzyNeuralNetwork(sorted(rng.uniform(-1, 1, 3)), rng.uniform(0.3, 2, 3), sorted(rng.uniform(-2, 2, 3)),
+                             rng.uniform(0.5, 3, 3), alpha, delta, sigma_floor=1e-3, learning_law="discrete")
+    fnn.consequents = list(rng.uniform(-1, 1, 9))
+    return fnn
+
+
+def test_discrete_law_keeps_the_proofs_two_facts_every_step():
+    """Per sampling period, for any input sequence (here a noisy random walk): W at the next sample equals W now,
+    tau_n moves by exactly -h alpha sgn(tau_c), and where the width step applies, every N_i^2 moves by 2 h g."""
+    rng = np.random.default_rng(7)
+    alpha, delta, h = 2.0, 0.05, 1e-3
+    fnn = _discrete_fnn(rng, alpha, delta)
+    x1, x2 = 0.3, -0.5
+    exact_steps = fallbacks = 0
+    tau_n = fnn.output(x1, x2)
+    for _ in range(3000):
+        w = fnn.firing_strengths()
+        tau_c = tau_n + 0.8 * rng.standard_normal()  # any learning error
+        g = alpha * smooth_sign(tau_c, delta)
+        before = fnn.parameters()
+        fnn.adapt(x1, x2, 123.0, -45.0, tau_c, h)  # x' is not used: the sets follow the input itself
+        after = fnn.parameters()
+        for key, x in (("a", x1), ("b", x2)):
+            n_before = [(x - c) / s for c, s in zip(before["c_" + key], before["sigma_" + key])]
+            n_after = [(x - c) / s for c, s in zip(after["c_" + key], after["sigma_" + key])]
+            if after["sigma_" + key] != before["sigma_" + key]:
+                np.testing.assert_allclose([m * m - n * n for n, m in zip(n_before, n_after)], 2 * h * g,
+                                           rtol=1e-9, atol=1e-12)
+                exact_steps += 1
+            else:  # no width could do it: nothing moved
+                assert after["c_" + key] == before["c_" + key]
+                fallbacks += 1
+        x1 += 0.01 * rng.standard_normal()  # the input moves anyhow, noise included
+        x2 += 0.5 * rng.standard_normal()
+        tau_n_next = fnn.output(x1, x2)
+        np.testing.assert_allclose(fnn.firing_strengths(), w, rtol=1e-9, atol=1e-12)
+        assert tau_n_next - tau_n == pytest.approx(-h * g, rel=1e-9, abs=1e-12)
+        tau_n = tau_n_next
+    assert exact_steps > 1000 and fallbacks > 0  # both branches were exercised
+
+
+def test_discrete_law_falls_back_to_following_when_a_set_sits_on_the_input():
+    """s_i = 0: no width changes N_i, so no width step can move every N_i^2 alike; the sets only follow."""
+    fnn = FuzzyNeuralNetwork([-1.0, 0.0, 1.0], [1.0, 1.0, 1.0], [-2.0, 0.0, 2.0], [2.0, 2.0, 2.0], 1.0, 0.05,
+                             sigma_floor=1e-3, learning_law="discrete")
+    fnn.output(0.0, 0.5)
+    fnn.adapt(0.0, 0.5, 0.0, 0.0, tau_c=1.0, dt=1e-3)
+    assert fnn.centres_a == [-1.0, 0.0, 1.0] and fnn.widths_a == [1.0, 1.0, 1.0]  # x1 = 0 sits on c_A2
+    assert fnn.widths_b != [2.0, 2.0, 2.0]  # x2 = 0.5 is on no centre: its sets took the width step
+    fnn.output(0.25, 0.5)
+    assert fnn.centres_a == [-0.75, 0.25, 1.25]  # followed the input's move
+
+
+@pytest.mark.slow
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(alpha=st.floats(0.5, 5.0), b_fraction=st.floats(0.0, 0.8), tau_mean=st.floats(-3, 3),
+       tau_amp=st.floats(0.05, 2.0), input_amp=st.floats(0.0, 1.0), input_noise=st.floats(0.0, 0.2),
+       seed=st.integers(0, 2**31))
+def test_discrete_law_reaches_the_band_in_time_and_slides_for_any_input(
+        alpha, b_fraction, tau_mean, tau_amp, input_amp, input_noise, seed):
+    """The discrete law's Lyapunov difference (controller/fnn.py): with |tau_k+1 - tau_k| <= h B, B < alpha,
+    |tau_c| falls below eta = delta (alpha + B)/(alpha - B) within t_h = 2 (|tau_c(0)| - eta)/(alpha - B) plus a
+    step and never leaves [0, eta + h (alpha + B)) after, whatever the FNN's inputs do (noise included)."""
+    rng = np.random.default_rng(seed)
+    dt, delta = 1e-3, 0.05
+    B = b_fraction * alpha
+    freq = B / tau_amp
+    fnn = _discrete_fnn(rng, alpha, delta)
+    eta = delta * (alpha + B) / (alpha - B)
+    history = []
+    tau_c0 = abs(fnn.output(0.0, 0.0) + tau_mean)
+    seconds = 2 * max(0.0, tau_c0 - eta) / (alpha - B) + 3.0
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        x1 = input_amp * math.sin(1.3 * t) + input_noise * rng.standard_normal()
+        x2 = input_amp * 1.3 * math.cos(1.3 * t) + 10 * input_noise * rng.standard_normal()
+        tau_c = fnn.output(x1, x2) + tau_mean + tau_amp * math.sin(freq * t)
+        fnn.adapt(x1, x2, 0.0, 0.0, tau_c, dt)
+        history.append(abs(tau_c))
+    history = np.array(history)
+    t_h = max(0.0, 2 * (history[0] - eta) / (alpha - B))
+    reached = int(np.argmax(history < eta))
+    assert history[reached] < eta and reached * dt <= t_h + dt
+    assert history[reached:].max() < eta + dt * (alpha + B)
 
 
 def test_per_set_width_law_gives_the_proofs_identity_for_every_set():
@@ -344,7 +436,10 @@ def test_dead_zone_freezes_every_parameter():
 
 
 @pytest.mark.parametrize("settings_", [{"width_law": "per-set"}, {"learning_dead_zone": 0.4},
-                                       {"width_law": "per-set", "learning_dead_zone": 0.1, "learning_rate": 30.0}])
+                                       {"width_law": "per-set", "learning_dead_zone": 0.1, "learning_rate": 30.0},
+                                       {"learning_law": "discrete"}, {"derivative_on": "measurement"},
+                                       {"learning_law": "discrete", "derivative_on": "measurement",
+                                        "learning_dead_zone": 0.1}])
 def test_batch_controller_equals_the_scalar_one_under_the_robust_laws(settings_):
     from controller.batch import BatchController
 
@@ -364,6 +459,10 @@ def test_batch_controller_equals_the_scalar_one_under_the_robust_laws(settings_)
 @pytest.mark.parametrize("settings_, message", [
     ({"width_law": "sum"}, "'width_law': 'sum' is unknown; allowed: printed, per-set"),
     ({"learning_dead_zone": -1.0}, "'learning_dead_zone': -1.0 is out of range; allowed: >= 0"),
+    ({"learning_law": "exact"}, "'learning_law': 'exact' is unknown; allowed: euler, discrete"),
+    ({"derivative_on": "output"}, "'derivative_on': 'output' is unknown; allowed: error, measurement"),
+    ({"learning_law": "discrete", "width_law": "per-set"},
+     "'width_law': 'per-set' applies to learning_law 'euler' only; allowed: printed"),
 ])
 def test_robust_settings_are_validated(settings_, message):
     with pytest.raises(ControllerConfigError, match=re.escape(message)):

@@ -19,7 +19,10 @@ CASES = [("nominal", "pid-fnn", {}), ("nominal", "pd-fnn", {}), ("nominal", "pid
          ("noisy", "pid-fnn", {}),  # derivative spikes: where a one-ulp difference (CasADi's x**3) showed
          ("damping-steps", "pid-fnn", {}),
          ("nominal", "pid-fnn", {"width_law": "per-set", "learning_dead_zone": 0.01, "derivative_time_constant": 0.01}),
-         ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0})]
+         ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0}),
+         ("nominal", "pid-fnn", {"learning_law": "discrete"}), ("noisy", "pid-fnn", {"learning_law": "discrete"}),
+         ("nominal", "pid", {"derivative_on": "measurement"}),
+         ("noisy", "pd-fnn", {"derivative_on": "measurement", "learning_law": "discrete"})]
 
 
 def closed_loop_inputs(fmu_path, scenario, kind, settings, seconds=6.0):
