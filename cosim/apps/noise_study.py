@@ -5,9 +5,9 @@ more satisfactory results regarding smaller rise time and settling time than the
 controller working alone". The paper does not say where the noise enters, against which
 power the SNR is taken, or how often it is drawn, so the study crosses
 
-    the noise readings      x  the derivative           x  the learning law
-    (READINGS below)           paper (backward           paper, dead zone,
-                               difference) or filtered    per-set width law
+    the noise level      x  the noise readings   x  the derivative          x  the learning law
+    (SNR levels, default    (READINGS below)        paper (backward            paper, dead zone,
+    the scenario's 20 dB)                           difference) or filtered    per-set width law, discrete
 
 and runs PID and PID + FNN over the same N seeds in every cell (lockstep batches). The claim
 is judged seed-paired: for each seed, PID + FNN's measure minus PID's under the same noise;
@@ -15,7 +15,8 @@ a measure is "smaller" when the 95 % interval of the mean difference lies below 
 every reference segment. The claim holds in a cell when rise time, settling time and IAE are
 all smaller. Settling and rise are read off a moving average of the true omega (see
 `cosim.metrics`); a run that never settles counts as the segment's length, so the settling
-difference of such runs is a bound, never a win.
+difference of such runs is a bound, never a win. Over several SNR levels the report names, per
+reading and cell, the levels where the verdict flips.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from ..metrics import (MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING
 from ..results import atomic_write, csv_bytes
 from ..scenario import Scenario, load_scenario
 
-__all__ = ["READINGS", "DERIVATIVES", "LEARNING_LAWS", "COMPARED", "compare_runs", "noise_study", "write_noise_study"]
+__all__ = ["READINGS", "DERIVATIVES", "LEARNING_LAWS", "COMPARED", "compare_runs", "noise_study", "verdict_over_levels",
+           "write_noise_study"]
 
 # name -> ([noise] settings, what it means)
 READINGS = {
@@ -46,24 +48,28 @@ READINGS = {
 }
 FILTER_TIME_CONSTANT = 0.01  # s: 16 Hz corner, ten sampling periods, well above the loop's bandwidth
 DERIVATIVES = {"paper": 0.0, "filtered": FILTER_TIME_CONSTANT}
-LEARNING_LAWS = ("paper", "dead-zone", "per-set")
+LEARNING_LAWS = ("paper", "dead-zone", "per-set", "discrete")
 DEAD_ZONE_FACTOR = 2.0  # the dead zone: this many times the learning error's noise floor
 COMPARED = ("rise_time_ma", "settling_time_ma", "iae")  # the claim's words: rise time, settling time, robustness
-SEGMENT_COLUMNS = ("reading", "derivative", "learning", "dead_zone", "controller", "seed", "segment") \
-    + NOISE_METRIC_NAMES + ("complete",)
+SEGMENT_COLUMNS = ("snr_db", "reading", "derivative", "learning", "dead_zone", "controller", "seed", "segment") \
+    + NOISE_METRIC_NAMES + ("complete", "noise_std")
+_COLUMN = {name: k for k, name in enumerate(SEGMENT_COLUMNS)}
 
 
-def _cell_scenario(base: Scenario, reading: str, derivative: str, learning: str, dead_zone: float, seed: int):
+def _cell_scenario(base: Scenario, snr: float, reading: str, derivative: str, learning: str, dead_zone: float,
+                   seed: int):
     controller = dict(base.controller, derivative_time_constant=DERIVATIVES[derivative])
     if learning == "dead-zone":
         controller["learning_dead_zone"] = dead_zone
     elif learning == "per-set":
         controller["width_law"] = "per-set"
-    return dataclasses.replace(base, seed=seed, controller=controller, **READINGS[reading][0])
+    elif learning == "discrete":
+        controller["learning_law"] = "discrete"
+    return dataclasses.replace(base, seed=seed, snr_db=snr, controller=controller, **READINGS[reading][0])
 
 
 def _chunk_metrics(chunk, kind, fmu_path):
-    """One lockstep batch: key -> (segment metrics, complete, spread of tau_c before the first change)."""
+    """One lockstep batch: key -> (segment metrics, complete, spread of tau_c before the first change, noise sigma)."""
     out = {}
     for (key, scenario), result in zip(chunk, run_batches([s for _, s in chunk], kind, fmu_path)):
         t = result.array("time")
@@ -75,7 +81,7 @@ def _chunk_metrics(chunk, kind, fmu_path):
         first_change = scenario.reference[1][0] if len(scenario.reference) > 1 else t[-1]
         quiet = (t > first_change - TAIL_WINDOW) & (t < first_change)
         floor = float(np.std(result.array("tau_c")[quiet])) if result.complete else math.nan
-        out[key] = (ms, result.complete, floor)
+        out[key] = (ms, result.complete, floor, result.noise_std)
     return out
 
 
@@ -156,9 +162,10 @@ def compare_runs(pid_runs, fnn_runs, spans) -> dict:
 
 
 def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, progress=None,
-                workers: int | None = None, stop_requested=lambda: False) -> dict:
+                workers: int | None = None, stop_requested=lambda: False, snr_levels=None) -> dict:
     """Run every cell; return its per-run rows, its comparisons and the dead zones used.
 
+    snr_levels: the SNRs [dB] to run every cell at (default: the scenario's own).
     workers: processes for the batches (default: one per core, at most 4); 1 runs in this process.
     stop_requested: polled between batches (and every second while waiting for one); when true, the study
     stops its workers and raises KeyboardInterrupt.
@@ -168,39 +175,84 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
     if workers is None:
         workers = min(4, os.cpu_count() or 1)
     base = scenario if scenario is not None else load_scenario("noisy")
+    levels = [float(v) for v in snr_levels] if snr_levels else [base.snr_db]
     seed_list = list(range(seeds))
     spans = [(t, base.reference[k + 1][0] if k + 1 < len(base.reference) else base.stop_time)
              for k, (t, _) in enumerate(base.reference)]
-    conventional = [(r, d) for r in READINGS for d in DERIVATIVES]
+    conventional = [(n, r, d) for n in levels for r in READINGS for d in DERIVATIVES]
 
     def report(stage):
         return (lambda done, total: progress(f"{stage}: {done}/{total} runs")) if progress else None
 
-    pid = _run_all([((r, d, s), _cell_scenario(base, r, d, "paper", 0.0, s)) for r, d in conventional
+    pid = _run_all([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
                     for s in seed_list], "pid", fmu_path, report("PID"), workers, stop_requested)
     # The dead zone: DEAD_ZONE_FACTOR times the learning error's noise floor in the cell, i.e. the spread of
     # tau_c of PID alone over the last 2 s before the first reference change, averaged over the seeds.
-    dead_zones = {(r, d): DEAD_ZONE_FACTOR * float(np.nanmean([pid[(r, d, s)][2] for s in seed_list]))
-                  for r, d in conventional}
-    fnn = _run_all([((r, d, law, s), _cell_scenario(base, r, d, law, dead_zones[(r, d)], s)) for r, d in conventional
+    dead_zones = {cell: DEAD_ZONE_FACTOR * float(np.nanmean([pid[(*cell, s)][2] for s in seed_list]))
+                  for cell in conventional}
+    fnn = _run_all([((*cell, law, s), _cell_scenario(base, *cell, law, dead_zones[cell], s)) for cell in conventional
                     for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path, report("PID + FNN"), workers,
                    stop_requested)
     rows, cells = [], []
-    for r, d in conventional:
+    for cell in conventional:
+        n, r, d = cell
         for law in LEARNING_LAWS:
-            dz = dead_zones[(r, d)] if law == "dead-zone" else 0.0
-            pid_runs = [pid[(r, d, s)][0] for s in seed_list]
-            fnn_runs = [fnn[(r, d, law, s)][0] for s in seed_list]
-            for controller, runs, complete in (("pid", pid_runs, [pid[(r, d, s)][1] for s in seed_list]),
-                                               ("pid-fnn", fnn_runs, [fnn[(r, d, law, s)][1] for s in seed_list])):
-                for s, ms, ok in zip(seed_list, runs, complete):
+            dz = dead_zones[cell] if law == "dead-zone" else 0.0
+            pid_runs = [pid[(*cell, s)][0] for s in seed_list]
+            fnn_runs = [fnn[(*cell, law, s)][0] for s in seed_list]
+            for controller, results in (("pid", [pid[(*cell, s)] for s in seed_list]),
+                                        ("pid-fnn", [fnn[(*cell, law, s)] for s in seed_list])):
+                for s, (ms, ok, _, sigma) in zip(seed_list, results):
                     for k, m in enumerate(ms):
-                        rows.append((r, d, law, dz, controller, s, k + 1, *(m[n] for n in NOISE_METRIC_NAMES), ok))
-            cells.append({"reading": r, "derivative": d, "learning": law, "dead_zone": dz,
-                          "diverged": (sum(not pid[(r, d, s)][1] for s in seed_list),
-                                       sum(not fnn[(r, d, law, s)][1] for s in seed_list)),
+                        rows.append((n, r, d, law, dz, controller, s, k + 1, *(m[name] for name in NOISE_METRIC_NAMES),
+                                     ok, sigma))
+            cells.append({"snr_db": n, "reading": r, "derivative": d, "learning": law, "dead_zone": dz,
+                          "noise_std": float(np.mean([pid[(*cell, s)][3] for s in seed_list])),
+                          "diverged": (sum(not pid[(*cell, s)][1] for s in seed_list),
+                                       sum(not fnn[(*cell, law, s)][1] for s in seed_list)),
                           "comparison": compare_runs(pid_runs, fnn_runs, spans)})
-    return {"rows": rows, "cells": cells, "seeds": seeds, "spans": spans, "scenario": base}
+    return {"rows": rows, "cells": cells, "seeds": seeds, "spans": spans, "scenario": base, "levels": levels}
+
+
+def verdict_over_levels(study: dict) -> list[dict]:
+    """Per (reading, derivative, learning): the verdict at every SNR level, highest SNR (least noise) first,
+    and where it flips: [(snr above, snr below, verdict above, verdict below)]."""
+    levels = sorted(study["levels"], reverse=True)
+    by_key = {}
+    for c in study["cells"]:
+        by_key.setdefault((c["reading"], c["derivative"], c["learning"]), {})[c["snr_db"]] = c
+    out = []
+    for (r, d, law), at in by_key.items():
+        verdicts = [at[n]["comparison"]["holds"] for n in levels]
+        flips = [(levels[k], levels[k + 1], verdicts[k], verdicts[k + 1]) for k in range(len(levels) - 1)
+                 if verdicts[k] != verdicts[k + 1]]
+        out.append({"reading": r, "derivative": d, "learning": law, "levels": levels, "holds": verdicts,
+                    "flips": flips, "noise_std": [at[n]["noise_std"] for n in levels]})
+    return out
+
+
+def describe_levels(entry: dict) -> str:
+    """'holds at 40-30 dB, not at 20-10 dB (flips between 30 and 20 dB)' and the like."""
+    levels, holds = entry["levels"], entry["holds"]
+    if all(holds):
+        return f"holds at every level ({_db_range(levels)})"
+    if not any(holds):
+        return f"holds at no level ({_db_range(levels)})"
+    runs, start = [], 0
+    for k in range(1, len(levels) + 1):
+        if k == len(levels) or holds[k] != holds[start]:
+            runs.append(("holds" if holds[start] else "not") + " at " + _db_range(levels[start:k]))
+            start = k
+    flips = "; ".join(f"flips between {_g(a)} and {_g(b)} dB" for a, b, _, _ in entry["flips"])
+    return ", ".join(runs) + f" ({flips})"
+
+
+def _g(v: float) -> str:
+    return f"{v:g}"
+
+
+def _db_range(levels) -> str:
+    return f"{_g(levels[0])} dB" if len(levels) == 1 else f"{_g(levels[0])}-{_g(levels[-1])} dB"
 
 
 def _pm(pair, digits=3) -> str:
@@ -214,13 +266,22 @@ def literal_verdict(cell) -> str:
     return "holds" if cell["comparison"]["holds"] else "does not hold"
 
 
-def report_section(study: dict, figure: str | None = None, level: int = 2) -> str:
-    """Markdown: the set-up, one row per cell with its verdict, and the cells where the claim holds."""
+def primary_level(study: dict) -> float:
+    """The level the cell table and figure show first: the scenario's SNR if it was run, else the first given."""
+    own = study["scenario"].snr_db
+    return own if own in study["levels"] else study["levels"][0]
+
+
+def report_section(study: dict, figure: str | None = None, level: int = 2, snr_figure: str | None = None) -> str:
+    """Markdown: the set-up, one row per cell with its verdict, the cells where the claim holds and, over
+    several SNR levels, each reading's verdict against the level."""
     h = "#" * level
-    seeds, cells = study["seeds"], study["cells"]
+    seeds, cells, levels = study["seeds"], study["cells"], study["levels"]
     held = [c for c in cells if c["comparison"]["holds"]]
-    literal = next(c for c in cells if (c["reading"], c["derivative"], c["learning"]) == ("literal", "paper", "paper"))
-    lines = [f"{h} Noise: the robustness claim over {seeds} seeds per cell", "",
+    literals = [c for c in cells if (c["reading"], c["derivative"], c["learning"]) == ("literal", "paper", "paper")]
+    several = len(levels) > 1
+    at = f" at {', '.join(_g(n) for n in levels)} dB" if several else f" at SNR {_g(levels[0])} dB"
+    lines = [f"{h} Noise: the robustness claim over {seeds} seeds per cell{at}", "",
              "The paper (Section IV): with zeta = 0.5 and SNR = 20 dB, PID + FNN is \"much more robust\" with "
              "\"smaller rise time and settling time than the PID controller working alone\". Judged seed-paired "
              f"(PID + FNN minus PID under the same noise, mean ± 95 % t-interval over {seeds} seeds): a measure is "
@@ -230,26 +291,34 @@ def report_section(study: dict, figure: str | None = None, level: int = 2) -> st
              "of the reference step, a run that never settles counts as the segment's length. "
              f"Filtered derivative: T = {FILTER_TIME_CONSTANT:g} s. Dead zone: {DEAD_ZONE_FACTOR:g} x the spread "
              "of PID's tau_c over the 2 s before the first reference change (the learning error's noise floor), per "
-             "cell. Per-set: Theorem 1's width law with each set's own s_i^2.", "",
-             "Readings: " + "; ".join(f"**{name}**: {text}" for name, (_, text) in READINGS.items()) + ".", "",
-             f"**The literal reading** (paper's derivative and learning law): the claim "
-             f"**{literal_verdict(literal)}**. " + _cell_summary(literal), ""]
+             "cell. Per-set: Theorem 1's width law with each set's own s_i^2. Discrete: the discrete-time learning "
+             "law that keeps Theorem 1's sliding (controller/fnn.py). sigma: the noise's standard deviation in the "
+             "PID runs (rad/s on omega, N.m on the torque).", "",
+             "Readings: " + "; ".join(f"**{name}**: {text}" for name, (_, text) in READINGS.items()) + ".", ""]
+    for literal in literals:
+        lines += [f"**The literal reading** (paper's derivative and learning law) at {_g(literal['snr_db'])} dB "
+                  f"(sigma = {literal['noise_std']:.3g} rad/s): the claim **{literal_verdict(literal)}**. "
+                  + _cell_summary(literal), ""]
+    if several:
+        lines += _levels_section(study, h, snr_figure)
     if held:
         lines += ["Cells where the claim holds: " + "; ".join(
-            f"{c['reading']} / {c['derivative']} derivative / {c['learning']} learning ({_cell_summary(c)})"
-            for c in held) + ".", ""]
+            f"{_g(c['snr_db'])} dB / {c['reading']} / {c['derivative']} derivative / {c['learning']} learning "
+            f"({_cell_summary(c)})" for c in held) + ".", ""]
     else:
         lines += ["The claim holds in none of the cells.", ""]
-    lines += ["| reading | derivative | learning | dead zone [N.m] | rise (MA) PID / PID+FNN [s] | "
+    lines += ["| SNR [dB] | reading | sigma | derivative | learning | dead zone [N.m] | rise (MA) PID / PID+FNN [s] | "
               "settling (MA) PID / PID+FNN [s] | IAE PID / PID+FNN [rad] | RMS torque PID / PID+FNN [N.m] | "
-              "diverged PID / PID+FNN | claim |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+              "diverged PID / PID+FNN | claim |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for c in cells:
         cmp = c["comparison"]
 
         def both(name, digits=3):
             return "<br>".join(f"{_pm(row['pid'], digits)} / {_pm(row['fnn'], digits)}{'' if name not in COMPARED else (' ✓' if row['smaller'] else ' ✗')}"
                                for row in cmp[name])
-        lines.append(f"| {c['reading']} | {c['derivative']} | {c['learning']} | {c['dead_zone']:.3g} | "
+        lines.append(f"| {_g(c['snr_db'])} | {c['reading']} | {c['noise_std']:.3g} | {c['derivative']} | "
+                     f"{c['learning']} | {c['dead_zone']:.3g} | "
                      f"{both('rise_time_ma')} | {both('settling_time_ma')} | {both('iae')} | {both('rms_torque', 2)} | "
                      f"{c['diverged'][0]} / {c['diverged'][1]} | {'**holds**' if cmp['holds'] else 'no'} |")
     lines += ["", "Each cell shows the three segments (0-5, 5-10, 10-15 s) one per line; ✓: PID + FNN smaller "
@@ -257,6 +326,34 @@ def report_section(study: dict, figure: str | None = None, level: int = 2) -> st
     if figure:
         lines += ["", f"![{figure}]({figure})"]
     return "\n".join(lines) + "\n"
+
+
+def _levels_section(study, h, snr_figure) -> list[str]:
+    """The verdict of every cell against the noise level, and per reading where it flips."""
+    entries = verdict_over_levels(study)
+    levels = entries[0]["levels"]
+    lines = [f"{h}# The verdict against the noise level", "",
+             "Per reading, the cell of the paper's derivative and learning law first:", ""]
+    for reading in READINGS:
+        paper = next(e for e in entries if (e["reading"], e["derivative"], e["learning"]) == (reading, "paper", "paper"))
+        others = [e for e in entries if e["reading"] == reading and e is not paper]
+        held_somewhere = [f"{e['derivative']} derivative / {e['learning']}: {describe_levels(e)}" for e in others
+                          if any(e["holds"])]
+        lines.append(f"- **{reading}**: the claim {describe_levels(paper)}"
+                     + (f"; elsewhere in this reading {'; '.join(held_somewhere)}" if held_somewhere else
+                        "; in no other cell of this reading at any level") + ".")
+    lines += ["", "| reading | derivative | learning | sigma at " + ", ".join(f"{_g(n)}" for n in levels) + " dB | "
+              + " | ".join(f"{_g(n)} dB" for n in levels) + " | where it flips |",
+              "| --- | --- | --- | --- | " + "--- | " * len(levels) + "--- |"]
+    for e in entries:
+        lines.append(f"| {e['reading']} | {e['derivative']} | {e['learning']} | "
+                     + ", ".join(f"{v:.3g}" for v in e["noise_std"]) + " | "
+                     + " | ".join("**holds**" if v else "no" for v in e["holds"]) + " | "
+                     + ("; ".join(f"{_g(a)} → {_g(b)} dB: {'holds' if x else 'no'} → {'holds' if y else 'no'}"
+                                  for a, b, x, y in e["flips"]) or "never") + " |")
+    if snr_figure:
+        lines += ["", f"![{snr_figure}]({snr_figure})"]
+    return lines + [""]
 
 
 def describe_difference(comparison) -> str:
@@ -298,12 +395,13 @@ def figure(study: dict, path: Path) -> None:
     from .style import CONTROLLER_COLOURS, pyplot, save_figure
 
     plt = pyplot()
-    cells = study["cells"]
-    rows = study["rows"]
+    shown = primary_level(study)
+    cells = [c for c in study["cells"] if c["snr_db"] == shown]
+    rows = [row for row in study["rows"] if row[_COLUMN["snr_db"]] == shown]
     names = (("rise_time_ma", "rise time (moving average) [s]"), ("settling_time_ma", "settling time (moving average) [s]"),
              ("iae", "IAE [rad]"), ("rms_torque", "RMS torque [N.m]"))
     labels = [f"{c['reading']}\n{c['derivative']} d/dt\n{c['learning']}" for c in cells]
-    index = {n: SEGMENT_COLUMNS.index(n) for n in SEGMENT_COLUMNS}
+    index = _COLUMN
     spans = study["spans"]
     fig, axes = plt.subplots(len(names), 1, figsize=(max(10, 0.6 * len(cells)), 11), sharex=True)
     x = np.arange(len(cells))
@@ -314,11 +412,13 @@ def figure(study: dict, path: Path) -> None:
             for c in cells:
                 per_seed = {}
                 for row in rows:
-                    if (row[0], row[1], row[2], row[4]) == (c["reading"], c["derivative"], c["learning"], controller):
+                    if (row[index["reading"]], row[index["derivative"]], row[index["learning"]],
+                            row[index["controller"]]) == (c["reading"], c["derivative"], c["learning"], controller):
                         value = row[index[name]]
+                        segment = row[index["segment"]]
                         if math.isnan(value) and name in ("rise_time_ma", "settling_time_ma"):
-                            value = spans[row[6] - 1][1] - spans[row[6] - 1][0]
-                        per_seed.setdefault(row[5], []).append(value)
+                            value = spans[segment - 1][1] - spans[segment - 1][0]
+                        per_seed.setdefault(row[index["seed"]], []).append(value)
                 m, half = mean_interval([np.mean(v) for v in per_seed.values()])
                 means.append(m)
                 halves.append(half)
@@ -328,19 +428,88 @@ def figure(study: dict, path: Path) -> None:
         if name == "rms_torque":  # the paper's derivative on noise gives tens of N.m, a filtered one about 1
             ax.set_yscale("log")
     axes[0].legend(loc="upper right")
-    axes[0].set_title(f"Noise study: mean over the segments, 95 % interval over {study['seeds']} seeds "
-                      "(never settled = segment length)")
+    axes[0].set_title(f"Noise study at SNR {shown:g} dB: mean over the segments, 95 % interval over "
+                      f"{study['seeds']} seeds (never settled = segment length)")
     axes[-1].set_xticks(x, labels, fontsize=7)
     fig.tight_layout()
     save_figure(fig, path)
 
 
+def paired_differences(study: dict, reading: str, derivative: str, learning: str, name: str) -> list:
+    """Per SNR level (the study's order): mean and 95 % half-width over the seeds of PID + FNN minus PID in
+    `name`, each seed's difference averaged over the segments (never settled = the segment's length)."""
+    index, spans = _COLUMN, study["spans"]
+
+    def per_seed(level, controller, law):
+        values = {}
+        for row in study["rows"]:
+            if (row[index["snr_db"]], row[index["reading"]], row[index["derivative"]], row[index["learning"]],
+                    row[index["controller"]]) == (level, reading, derivative, law, controller):
+                value, segment = row[index[name]], row[index["segment"]]
+                if math.isnan(value) and name in ("rise_time_ma", "settling_time_ma"):
+                    value = spans[segment - 1][1] - spans[segment - 1][0]
+                values.setdefault(row[index["seed"]], []).append(value)
+        return {seed: float(np.mean(v)) for seed, v in values.items()}
+
+    out = []
+    for level in study["levels"]:
+        pid, fnn = per_seed(level, "pid", learning), per_seed(level, "pid-fnn", learning)
+        out.append(_known_interval([fnn[seed] - pid[seed] for seed in sorted(pid)]))
+    return out
+
+
+def snr_figure(study: dict, path: Path) -> None:
+    """Per reading (rows) and compared measure (columns): the paired difference PID + FNN - PID against SNR,
+    one line per derivative and learning law, with its 95 % interval; below zero, PID + FNN is better."""
+    from .style import pyplot, save_figure
+
+    plt = pyplot()
+    levels = study["levels"]
+    measures = (("rise_time_ma", "rise time (MA) [s]"), ("settling_time_ma", "settling time (MA) [s]"),
+                ("iae", "IAE [rad]"))
+    fig, axes = plt.subplots(len(READINGS), len(measures), figsize=(13, 2.6 * len(READINGS)), sharex=True,
+                             squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    combos = [(d, law) for d in DERIVATIVES for law in LEARNING_LAWS]
+    for row, reading in enumerate(READINGS):
+        for col, (name, label) in enumerate(measures):
+            ax = axes[row][col]
+            ax.axhline(0.0, color="black", lw=0.8)
+            for k, (d, law) in enumerate(combos):
+                pairs = paired_differences(study, reading, d, law, name)
+                means = [m for m, _ in pairs]
+                halves = [0.0 if math.isnan(hw) else hw for _, hw in pairs]
+                ax.errorbar([v + 0.15 * (k - len(combos) / 2) for v in levels], means, yerr=halves,
+                            color=colours[k % len(colours)], marker="os"[d == "filtered"], ms=4, capsize=2, lw=1,
+                            ls="-" if d == "paper" else "--", label=f"{d} d/dt, {law}")
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(f"PID + FNN − PID: {label}", fontsize=9)
+            if col == 0:
+                ax.set_ylabel(reading, fontsize=9)
+            if row == len(READINGS) - 1:
+                ax.set_xlabel("SNR [dB]")
+    for ax in axes[-1]:
+        ax.invert_xaxis()  # more noise to the right
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(combos) // 2, fontsize=8)
+    fig.suptitle(f"Noise study: paired differences against the noise level, mean over the segments, 95 % interval "
+                 f"over {study['seeds']} seeds (below 0: PID + FNN better)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    save_figure(fig, path)
+
+
 def write_noise_study(study: dict, out_dir) -> dict:
-    """noise_study.csv (one row per run and segment), noise_study.png and noise_study.md into out_dir."""
+    """noise_study.csv (one row per run and segment), noise_study.png, noise_study.md and, over several SNR
+    levels, noise_vs_snr.png into out_dir."""
     out = Path(out_dir)
     atomic_write(out / "noise_study.csv", csv_bytes(SEGMENT_COLUMNS, study["rows"]).replace(b"'", b""))
     figure(study, out / "noise_study.png")
-    section = report_section(study, "noise_study.png")
+    written = {"csv": out / "noise_study.csv", "figure": out / "noise_study.png", "report": out / "noise_study.md"}
+    if len(study["levels"]) > 1:
+        snr_figure(study, out / "noise_vs_snr.png")
+        written["snr_figure"] = out / "noise_vs_snr.png"
+    section = report_section(study, "noise_study.png", snr_figure="noise_vs_snr.png" if "snr_figure" in written
+                             else None)
     atomic_write(out / "noise_study.md", section.encode())
-    return {"csv": out / "noise_study.csv", "figure": out / "noise_study.png", "report": out / "noise_study.md",
-            "section": section}
+    return {**written, "section": section}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,12 +28,27 @@ from .processes import spawn_pool, stop_pool
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
 NOISE_SEEDS = 32  # the noise claim is judged over this many seeds (seed-paired, 95 % intervals)
-# A profile: one reading of the paper's set-up, the same for all four scenarios: scenario -> fields replaced.
+
+
+class Profile(NamedTuple):
+    """One reading of the paper's set-up, the same for all four scenarios."""
+
+    scenarios: dict  # scenario name -> Scenario fields replaced
+    controller: dict  # controller settings for every scenario
+    text: str
+
+
 PROFILES = {
-    "paper": ({}, "the literal reading: measurement noise on omega, SNR on the reference's mean square"),
-    "actuator-noise": ({"noisy": {"noise_where": "torque", "noise_snr_of": "signal"}},
-                       "the noise on the applied torque (actuator/process noise), SNR on the noise-free torque's "
-                       "mean square; everything else, the controller included, as the paper's"),
+    "paper": Profile({}, {}, "the literal reading: measurement noise on omega, SNR on the reference's mean square"),
+    "actuator-noise": Profile({"noisy": {"noise_where": "torque", "noise_snr_of": "signal"}}, {},
+                              "the noise on the applied torque (actuator/process noise), SNR on the noise-free "
+                              "torque's mean square; everything else, the controller included, as the paper's"),
+    "derivative-on-measurement": Profile({}, {"derivative_on": "measurement"},
+                                         "the literal reading with the derivative on the measurement (no derivative "
+                                         "kick at reference steps), not the paper's derivative of the error"),
+    "discrete-learning": Profile({}, {"learning_law": "discrete"},
+                                 "the literal reading with the discrete-time learning law that keeps Theorem 1's "
+                                 "sliding (controller/fnn.py), not the paper's laws stepped by Euler"),
 }
 PAPER_RUNS = (("nominal", "pd"), ("nominal", "pd-fnn"), ("nominal", "pid"), ("nominal", "pid-fnn"),
               ("noisy", "pid"), ("noisy", "pid-fnn"), ("damping-steps", "pid"), ("damping-steps", "pid-fnn"))
@@ -126,7 +142,10 @@ def evaluate_claims(metrics: dict, takeover: dict, zeta_nominal: float, k_p: flo
 def _profiled(scenario, profile: str):
     import dataclasses
 
-    changes = PROFILES[profile][0].get(scenario.name, {})
+    reading = PROFILES[profile]
+    changes = dict(reading.scenarios.get(scenario.name, {}))
+    if reading.controller:
+        changes["controller"] = {**scenario.controller, **reading.controller}
     return dataclasses.replace(scenario, **changes) if changes else scenario
 
 
@@ -153,7 +172,7 @@ def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS)
             rows.extend((kind, seed, k + 1, *(m[n] for n in NOISE_METRIC_NAMES)) for k, m in enumerate(ms))
         per_kind[kind] = runs
     return {"comparison": compare_runs(per_kind["pid"], per_kind["pid-fnn"], spans), "seeds": seeds, "rows": rows,
-            "reading": PROFILES[profile][1].split(":")[0] if profile == "paper" else f"profile {profile}"}
+            "reading": PROFILES[profile].text.split(":")[0] if profile == "paper" else f"profile {profile}"}
 
 
 def _runs(out, fmu_path, mode, profile, progress, stop_requested):
@@ -276,14 +295,16 @@ def _noise_note(results) -> str:
 
 def _report(claims, metrics, paper_figures, figures, results, mode, profile, noise, study_section) -> str:
     any_result = next(iter(results.values()))
-    settings = {k: any_result.controller_settings[k] for k in ("k_p", "k_d", "pi_proportional", "pi_integral",
-                                                               "learning_rate", "delta", "derivative_time_constant")}
+    named = any_result.controller_settings
+    settings = {k: f"{named[k]:g}" for k in ("k_p", "k_d", "pi_proportional", "pi_integral", "learning_rate", "delta",
+                                            "derivative_time_constant")}
+    settings.update({k: named[k] for k in ("derivative_on", "learning_law")})
     lines = ["# Reproduction of Kayacan et al. (2013), Section IV", "",
              f"Eight co-simulation runs of `SphericalRobot.fmu` ({mode.upper()}), 1 ms sampling, 15 s each. "
-             "One controller configuration for every scenario: " + ", ".join(f"{k} = {v:g}" for k, v in settings.items())
+             "One controller configuration for every scenario: " + ", ".join(f"{k} = {v}" for k, v in settings.items())
              + ". Metrics on the true omega, per reference segment (0-5, 5-10, 10-15 s); 2 % settling band of each "
              "segment's step; see `metrics.csv` and the runs' CSVs beside this report. "
-             f"Profile **{profile}**: {PROFILES[profile][1]}. The noise claim is judged over {noise['seeds']} "
+             f"Profile **{profile}**: {PROFILES[profile].text}. The noise claim is judged over {noise['seeds']} "
              "seeds on measures that mean something under noise (see the noise section); its per-seed rows are "
              "in `noisy_seeds_metrics.csv`.", "",
              "## The paper's claims beside our numbers", "",
@@ -330,7 +351,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--fmu", metavar="PATH", help="the FMU to drive (default: the built-in, built if needed)")
     parser.add_argument("--mode", choices=("me", "cs"), default="cs", help="master mode (default cs)")
     parser.add_argument("--profile", default="paper", metavar="NAME",
-                        help="a reading of the paper's set-up for all four scenarios: paper (default), actuator-noise")
+                        help="a reading of the paper's set-up for all four scenarios: paper (default), "
+                             + ", ".join(name for name in PROFILES if name != "paper"))
     parser.add_argument("--noise-seeds", type=int, default=32, metavar="N",
                         help="seeds the noise claim is judged over (default 32)")
     parser.add_argument("--noise-study", action="store_true",

@@ -15,6 +15,7 @@ from .options import resolve_fmu
 __all__ = ["DEFAULT_LEARNING_RATES", "learning_rate_study", "STUDY_COLUMNS"]
 
 DEFAULT_LEARNING_RATES = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 200.0, 500.0)
+DEFAULT_RATES = ",".join(f"{rate:g}" for rate in DEFAULT_LEARNING_RATES)  # as --rates spells them
 STUDY_COLUMNS = ("learning_rate", "controller", "worst_settling_time", "mean_settling_time",
                  "worst_abs_steady_state_error", "worst_overshoot", "worst_takeover_ratio")
 
@@ -50,6 +51,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rates", metavar="A,B,...",
                         help=f"learning-rate: learning rates to try [N.m/s] (default {DEFAULT_RATES})")
     parser.add_argument("--seeds", type=int, metavar="N", help="noise: seeds per cell (default 32)")
+    parser.add_argument("--snr", metavar="DB,DB,...",
+                        help="noise: SNR levels to run every cell at, e.g. 40,30,20,10,5 [dB] (default: the "
+                             "scenario's snr_db, 20 for noisy)")
     parser.add_argument("--workers", type=int, metavar="N", help="noise: processes (default: one per core)")
     parser.add_argument("--out", metavar="FILE.csv|DIR",
                         help="learning-rate: also write the table as CSV; noise: the folder (default noise-study)")
@@ -59,8 +63,8 @@ def add_arguments(parser) -> None:
 def main(args) -> int:
     if args.what == "noise":
         return _study_noise(args)
-    if args.seeds is not None or args.workers is not None:
-        raise UsageError("--seeds and --workers belong to 'study noise'; 'study learning-rate' takes --rates")
+    if args.seeds is not None or args.workers is not None or args.snr is not None:
+        raise UsageError("--seeds, --snr and --workers belong to 'study noise'; 'study learning-rate' takes --rates")
     from cosim.apps.studies import STUDY_COLUMNS, learning_rate_study
     from cosim.results import atomic_write, check_output_path, csv_bytes
     from cosim.scenario import load_scenario
@@ -83,7 +87,21 @@ def main(args) -> int:
     return 0
 
 
-DEFAULT_RATES = "0.1,0.3,1,3,10,30,100,200,500"
+def parse_snr_levels(text: str) -> list[float]:
+    """--snr's comma-separated levels [dB], each as a scenario's [noise] snr_db allows, none twice."""
+    from cosim.scenario import MAX_SNR_DB
+
+    allowed = f"allowed: comma-separated numbers > 0 and <= {MAX_SNR_DB:g} dB, each once"
+    try:
+        levels = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"--snr: '{text}' is not a comma-separated list of numbers; {allowed}") from None
+    bad = [v for v in levels if not (math.isfinite(v) and 0 < v <= MAX_SNR_DB)]
+    if bad:
+        raise UsageError(f"--snr: {bad[0]:g} is out of range; {allowed}")
+    if len(set(levels)) != len(levels):
+        raise UsageError(f"--snr: '{text}' names a level twice; {allowed}")
+    return levels
 
 
 def _study_noise(args) -> int:
@@ -95,6 +113,7 @@ def _study_noise(args) -> int:
 
     if args.rates is not None:
         raise UsageError("--rates belongs to 'study learning-rate'")
+    levels = parse_snr_levels(args.snr) if args.snr is not None else None
     seeds = 32 if args.seeds is None else args.seeds
     if not 2 <= seeds <= 10_000:
         raise UsageError(f"--seeds: {seeds} is out of range; allowed: an integer from 2 to 10000 (32 or more "
@@ -111,11 +130,13 @@ def _study_noise(args) -> int:
     fmu_path = resolve_fmu(args.fmu)
     check_output_folder(out)
     progress = (lambda message: print(f"spherebot: {message}", file=sys.stderr, flush=True))
-    study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers)
+    study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers, snr_levels=levels)
     written = write_noise_study(study, out)
     held = [c for c in study["cells"] if c["comparison"]["holds"]]
-    print(f"{out}: {len(study['rows'])} rows in {written['csv'].name}, {written['figure'].name}, "
-          f"{written['report'].name}; the claim holds in {len(held)} of {len(study['cells'])} cells")
+    figures = ", ".join(written[k].name for k in ("figure", "snr_figure") if k in written)
+    print(f"{out}: {len(study['rows'])} rows in {written['csv'].name}, {figures}, {written['report'].name}; "
+          f"the claim holds in {len(held)} of {len(study['cells'])} cells")
     for c in held:
-        print(f"  holds: {c['reading']} noise, {c['derivative']} derivative, {c['learning']} learning")
+        print(f"  holds: {c['snr_db']:g} dB, {c['reading']} noise, {c['derivative']} derivative, "
+              f"{c['learning']} learning")
     return 0
