@@ -397,12 +397,10 @@ def figure(study: dict, path: Path) -> None:
     plt = pyplot()
     shown = primary_level(study)
     cells = [c for c in study["cells"] if c["snr_db"] == shown]
-    rows = [row for row in study["rows"] if row[_COLUMN["snr_db"]] == shown]
+    seed_means = per_seed_means(study)
     names = (("rise_time_ma", "rise time (moving average) [s]"), ("settling_time_ma", "settling time (moving average) [s]"),
              ("iae", "IAE [rad]"), ("rms_torque", "RMS torque [N.m]"))
     labels = [f"{c['reading']}\n{c['derivative']} d/dt\n{c['learning']}" for c in cells]
-    index = _COLUMN
-    spans = study["spans"]
     fig, axes = plt.subplots(len(names), 1, figsize=(max(10, 0.6 * len(cells)), 11), sharex=True)
     x = np.arange(len(cells))
     for ax, (name, label) in zip(axes, names):
@@ -410,16 +408,8 @@ def figure(study: dict, path: Path) -> None:
             colour = CONTROLLER_COLOURS[controller]
             means, halves = [], []
             for c in cells:
-                per_seed = {}
-                for row in rows:
-                    if (row[index["reading"]], row[index["derivative"]], row[index["learning"]],
-                            row[index["controller"]]) == (c["reading"], c["derivative"], c["learning"], controller):
-                        value = row[index[name]]
-                        segment = row[index["segment"]]
-                        if math.isnan(value) and name in ("rise_time_ma", "settling_time_ma"):
-                            value = spans[segment - 1][1] - spans[segment - 1][0]
-                        per_seed.setdefault(row[index["seed"]], []).append(value)
-                m, half = mean_interval([np.mean(v) for v in per_seed.values()])
+                per_seed = seed_means[(shown, c["reading"], c["derivative"], c["learning"], controller, name)]
+                m, half = mean_interval(list(per_seed.values()))
                 means.append(m)
                 halves.append(half)
             ax.errorbar(x + offset, means, yerr=halves, fmt="o", color=colour, capsize=3, label=text)
@@ -435,25 +425,29 @@ def figure(study: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
-def paired_differences(study: dict, reading: str, derivative: str, learning: str, name: str) -> list:
-    """Per SNR level (the study's order): mean and 95 % half-width over the seeds of PID + FNN minus PID in
-    `name`, each seed's difference averaged over the segments (never settled = the segment's length)."""
+def per_seed_means(study: dict) -> dict:
+    """(snr, reading, derivative, learning, controller, measure) -> {seed: the measure averaged over the
+    segments}, a run that never rose or settled counting as the segment's length. Computed once per study."""
     index, spans = _COLUMN, study["spans"]
+    collected = {}
+    for row in study["rows"]:
+        key = tuple(row[index[n]] for n in ("snr_db", "reading", "derivative", "learning", "controller"))
+        segment, seed = row[index["segment"]], row[index["seed"]]
+        for name in NOISE_METRIC_NAMES:
+            value = row[index[name]]
+            if math.isnan(value) and name in ("rise_time_ma", "settling_time_ma"):
+                value = spans[segment - 1][1] - spans[segment - 1][0]
+            collected.setdefault((*key, name), {}).setdefault(seed, []).append(value)
+    return {key: {seed: float(np.mean(v)) for seed, v in by_seed.items()} for key, by_seed in collected.items()}
 
-    def per_seed(level, controller, law):
-        values = {}
-        for row in study["rows"]:
-            if (row[index["snr_db"]], row[index["reading"]], row[index["derivative"]], row[index["learning"]],
-                    row[index["controller"]]) == (level, reading, derivative, law, controller):
-                value, segment = row[index[name]], row[index["segment"]]
-                if math.isnan(value) and name in ("rise_time_ma", "settling_time_ma"):
-                    value = spans[segment - 1][1] - spans[segment - 1][0]
-                values.setdefault(row[index["seed"]], []).append(value)
-        return {seed: float(np.mean(v)) for seed, v in values.items()}
 
+def paired_differences(means: dict, levels, reading: str, derivative: str, learning: str, name: str) -> list:
+    """Per SNR level: mean and 95 % half-width over the seeds of PID + FNN minus PID in `name` (see
+    `per_seed_means`, whose result `means` is)."""
     out = []
-    for level in study["levels"]:
-        pid, fnn = per_seed(level, "pid", learning), per_seed(level, "pid-fnn", learning)
+    for level in levels:
+        pid = means[(level, reading, derivative, learning, "pid", name)]
+        fnn = means[(level, reading, derivative, learning, "pid-fnn", name)]
         out.append(_known_interval([fnn[seed] - pid[seed] for seed in sorted(pid)]))
     return out
 
@@ -471,12 +465,13 @@ def snr_figure(study: dict, path: Path) -> None:
                              squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     combos = [(d, law) for d in DERIVATIVES for law in LEARNING_LAWS]
+    seed_means = per_seed_means(study)
     for row, reading in enumerate(READINGS):
         for col, (name, label) in enumerate(measures):
             ax = axes[row][col]
             ax.axhline(0.0, color="black", lw=0.8)
             for k, (d, law) in enumerate(combos):
-                pairs = paired_differences(study, reading, d, law, name)
+                pairs = paired_differences(seed_means, levels, reading, d, law, name)
                 means = [m for m, _ in pairs]
                 halves = [0.0 if math.isnan(hw) else hw for _, hw in pairs]
                 ax.errorbar([v + 0.15 * (k - len(combos) / 2) for v in levels], means, yerr=halves,
