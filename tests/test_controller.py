@@ -255,6 +255,26 @@ def test_derivative_kick_of_a_reference_step_stays_finite():
     assert ctrl.theorem1_condition_held is False and ctrl.max_abs_tau_rate > 1e4
 
 
+def test_derivative_on_the_measurement_leaves_only_the_proportional_kick():
+    """derivative_on = "measurement": e_dot = -d(omega)/dt, so a reference step no longer kicks the D term; what
+    is left of Theorem 1's B_tau_dot at the step is the PI-PD's proportional jump (a k_p + b k_p h) dr / h,
+    1002 N.m/s for a 1 rad/s step at the paper's gains: still ten times alpha = 100, so the condition still fails."""
+    a, b, k_p, h = 1.0, 2.0, 1.0, 1e-3
+    on_error = make_controller(kind="pid")
+    on_measurement = make_controller(kind="pid", derivative_on="measurement")
+    for ctrl in (on_error, on_measurement):
+        ctrl.step(0.0, 0.0, h)
+        ctrl.step(1.0, 0.0, h)
+    assert on_error.max_abs_tau_rate > 5e4  # k_d dr / h^2 dominates
+    assert on_measurement.max_abs_tau_rate == pytest.approx((a * k_p + b * k_p * h) / h, rel=1e-12)
+    # while the reference holds, both read the same e_dot, up to the rounding of e = r - omega in the difference
+    first, second = make_controller(kind="pid"), make_controller(kind="pid", derivative_on="measurement")
+    for k in range(200):
+        omega = 0.5 * math.sin(0.01 * k)
+        assert first.step(1.0, omega, h) == pytest.approx(second.step(1.0, omega, h), rel=1e-9, abs=1e-9)
+    assert make_controller(kind="pid-fnn", derivative_on="measurement").theorem1_condition_held is None
+
+
 def test_reset_restores_the_initial_state():
     ctrl = make_controller(kind="pid-fnn")
     first = [ctrl.step(1.0, 0.1 * k, 1e-3) for k in range(50)]

@@ -121,6 +121,25 @@ def test_the_actuator_noise_profile_reproduces_all_claims(fmu_path, tmp_path):
     assert "tau_applied" not in nominal_default.columns
 
 
+@pytest.mark.parametrize("profile, setting", [("derivative-on-measurement", ("derivative_on", "measurement")),
+                                              ("discrete-learning", ("learning_law", "discrete"))])
+def test_a_controller_profile_sets_its_controller_for_every_scenario(profile, setting):
+    """The profiles that change the controller, not the noise: one setting for all four scenarios, the rest
+    (the scenario's own controller table included) left as it is."""
+    import dataclasses
+
+    from cosim.apps.reproduce import _profiled
+    from cosim.scenario import load_scenario
+
+    key, value = setting
+    for name in ("nominal", "noisy", "damping-steps"):
+        base = dataclasses.replace(load_scenario(name), controller={"learning_rate": 50.0})
+        profiled = _profiled(base, profile)
+        assert profiled.controller == {"learning_rate": 50.0, key: value}
+        assert dataclasses.replace(profiled, controller=base.controller) == base
+        assert profiled.controller_config("pid-fnn").learning_rate == 50.0
+
+
 def test_report_lists_the_paper_figures_in_order(reproduced):
     report = (reproduced / "report.md").read_text()
     numbers = [int(line.split()[1].rstrip("*")) for line in report.splitlines() if line.startswith("**Fig. ")]
