@@ -31,7 +31,7 @@ from .errors import ConfigurationError, FMIStatusError
 from .master import (OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, reference_samples,
                      result_columns, signal_power)
 from .noise import noise_samples, noise_std
-from .plant_fmu import PlantFMU, check_fmu
+from .plant_fmu import PlantFMU, check_plant_fmu
 from .scenario import Scenario
 
 __all__ = ["BATCH_RUNS", "run_batch", "run_batches"]
@@ -165,7 +165,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     closed_loop = closed_loop_library(n_a, n_b)
 
     plants = []
-    unpacked = check_fmu(fmu_path, "cs")  # read, checked and unpacked once; every instance loads the same library
+    unpacked = check_plant_fmu(fmu_path, "cs")  # read, checked and unpacked once; every instance loads the same library
     try:
         for s in scenarios:
             plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=plants[0] if plants else None)

@@ -16,7 +16,7 @@ from controller import ControllerConfig, StepResult
 
 from .compiled_controller import Theorem1Check
 from .errors import FMUError, FMUNotDriven
-from .plant_fmu import FMUInstance, check_fmu, check_variables, logging_callbacks
+from .fmu_host import CS_CALLS, FMUInstance, bind, check_fmu, check_variables, logging_callbacks
 
 __all__ = ["ControllerFMU", "check_controller_description"]
 
@@ -63,13 +63,8 @@ class ControllerFMU(FMUInstance, Theorem1Check):
             said = f"; the FMU says: {self.messages[-1]}" if self.messages else ""
             self.close()
             raise FMUError(f"{self.path}: cannot be instantiated ({exc}{said})") from None
-        dll = self.fmu.dll
-        real_p, uint_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_uint)
-        self._set_real, self._get_real, self._do_step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
-        for f in (self._set_real, self._get_real):
-            f.argtypes, f.restype = [ctypes.c_void_p, uint_p, ctypes.c_size_t, real_p], ctypes.c_int
-        self._do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
-        self._do_step.restype = ctypes.c_int
+        functions = bind(self.fmu.dll, CS_CALLS)
+        self._set_real, self._get_real, self._do_step = (functions[name] for name in CS_CALLS)
         self._c = self.fmu.component
         self._vr_in = (ctypes.c_uint * 2)(*(vr[n] for n in INPUT_NAMES))
         self._vr_out = (ctypes.c_uint * 5)(*(vr[n] for n in OUTPUT_NAMES))

@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 from controller import make_controller
 from cosim.cli import main
 from cosim.master import run
-from cosim.plant_fmu import logging_callbacks
+from cosim.fmu_host import logging_callbacks
 from cosim.scenario import load_scenario
 from fmu.controller_model import INPUT_NAMES, OUTPUT_NAMES, controller_model, parameter_values
 from tests.test_symbolic_controller import CASES, closed_loop_inputs

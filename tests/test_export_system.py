@@ -78,7 +78,7 @@ def test_libcosim_is_a_jacobi_master_on_a_nanosecond_clock(fmu_path, tmp_path):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from cosim.plant_fmu import logging_callbacks
+    from cosim.fmu_host import logging_callbacks
     from fmu.controller_model import parameter_values
 
     (tmp_path / "custom.toml").write_text(CUSTOM)

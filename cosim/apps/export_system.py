@@ -139,7 +139,8 @@ def main(args) -> int:
     from controller import CONTROLLER_KINDS
     from cosim.apps.export_system import SCENARIO_FILE, SYSTEM_FILE, export_system
     from cosim.controller_fmu import check_controller_description
-    from cosim.plant_fmu import check_fmu
+    from cosim.fmu_host import check_fmu
+    from cosim.plant_fmu import check_model_description
     from cosim.scenario import load_scenario
     from fmu import build_fmu
     from fmu.controller_model import controller_model
@@ -153,8 +154,9 @@ def main(args) -> int:
                                                                          config.n_error_rate_sets))
     import shutil
 
-    for path, check in ((plant, None), (controller, lambda md, p: check_controller_description(md, p, config))):
-        shutil.rmtree(check_fmu(path, "cs", check=check)[1], ignore_errors=True)
+    for path, check in ((plant, lambda md, p: check_model_description(md, p, "cs")),
+                        (controller, lambda md, p: check_controller_description(md, p, config))):
+        shutil.rmtree(check_fmu(path, check)[1], ignore_errors=True)
     out = export_system(scenario, args.controller, args.out, plant, controller)
     print(f"{out}: {SYSTEM_FILE}, {SCENARIO_FILE} (reference and damping events), the two FMUs; run it with "
           "libcosim (e.g. cosim run), which couples with a one-step delay: compare with "

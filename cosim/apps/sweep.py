@@ -471,11 +471,11 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     if todo:
         import shutil
 
-        from ..plant_fmu import check_fmu
+        from ..plant_fmu import check_plant_fmu
         from . import cluster as clusters
 
         # the right kind of FMU, checked here once: a controller FMU or a foreign one would fail every case
-        shutil.rmtree(check_fmu(fmu_path, study.mode)[1], ignore_errors=True)
+        shutil.rmtree(check_plant_fmu(fmu_path, study.mode)[1], ignore_errors=True)
         fmu_bytes = Path(fmu_path).read_bytes()
         client = local = None
         quiet = contextlib.ExitStack()
