@@ -237,7 +237,7 @@ def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path):
                              "--fmu", str(fmu_path)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     seen = ""
-    while "noise study:" not in seen:  # the study's first progress line: it is under way
+    while "noise study, " not in seen:  # the study's first progress line: it is under way
         line = proc.stderr.readline()
         assert line, f"reproduce ended before its noise study: {seen}"
         seen += line

@@ -12,7 +12,6 @@ reference up to the frame's time. Geometry (R, l) comes from the run's sidecar.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -228,20 +227,6 @@ def animate(run_path, out, fps: float = 25.0, speed: float = 1.0, start=None, st
     return {"frames": anim.frames, "size": (width, height), "path": out}
 
 
-def terminal_progress(stream=sys.stderr):
-    """frames done/total: a redrawn line on a terminal, a line every 10 % elsewhere (CI logs)."""
-    state = {"last": -1}
-
-    def report(done, total):
-        if stream.isatty():
-            end = "\n" if done == total else ""
-            print(f"\rrendering frame {done}/{total} ({100 * done / total:5.1f} %)", end=end, file=stream, flush=True)
-        elif (tenth := 10 * done // total) > state["last"]:
-            state["last"] = tenth
-            print(f"rendering frame {done}/{total} ({100 * done / total:.0f} %)", file=stream, flush=True)
-    return report
-
-
 def add_arguments(parser) -> None:
     """The command's options ("animate")."""
     parser.add_argument("run", metavar="RUN.csv", help="a run written by 'spherebot simulate' (its sidecar beside it)")
@@ -254,11 +239,12 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
-    from cosim.apps.animate import animate, terminal_progress
+    from cosim.apps.animate import animate
+    from cosim.apps.progress import progress_callback
     from cosim.results import check_output_path
 
     out = check_output_path(args.out, [args.run], sidecar=False)
     done = animate(args.run, out, fps=args.fps, speed=args.speed, start=args.start, stop=args.stop,
-                   progress=terminal_progress())
+                   progress=progress_callback("rendering", "frame"))
     print(f"{done['path']}: {done['frames']} frames, {done['size'][0]} x {done['size'][1]} px")
     return 0

@@ -166,6 +166,8 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
     """Run every cell; return its per-run rows, its comparisons and the dead zones used.
 
     snr_levels: the SNRs [dB] to run every cell at (default: the scenario's own).
+    progress: `progress(stage)` -> a `report(done, total)` for the stage's runs ("PID", "PID + FNN"),
+    e.g. `lambda stage: apps.progress.progress_callback(stage, "run")`.
     workers: processes for the batches (default: one per core, at most 4); 1 runs in this process.
     stop_requested: polled between batches (and every second while waiting for one); when true, the study
     stops its workers and raises KeyboardInterrupt.
@@ -182,7 +184,7 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
     conventional = [(n, r, d) for n in levels for r in READINGS for d in DERIVATIVES]
 
     def report(stage):
-        return (lambda done, total: progress(f"{stage}: {done}/{total} runs")) if progress else None
+        return progress(stage) if progress else None
 
     pid = _run_all([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
                     for s in seed_list], "pid", fmu_path, report("PID"), workers, stop_requested)

@@ -5,14 +5,16 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["Progress"]
+__all__ = ["Progress", "progress_callback"]
 
 
 class Progress:
-    """Counts finished items of a known total, and failures among them.
+    """Counts finished items of a known total, and failures among them: the one progress reporter of the
+    commands (sweep cases, reproduce's runs, the noise study's runs, animation frames).
 
     On a terminal: tqdm's bar with done/total, rate, ETA and the failures so far. Elsewhere: one
     line at each tenth of the total and at least every `every` seconds, and one at the end.
+    `describe(text)` names the item under way on the bar.
     """
 
     def __init__(self, total: int, label: str, unit: str = "case", stream=None, every: float = 10.0):
@@ -43,6 +45,15 @@ class Progress:
             self._last_tenth, self._last_time = tenth, now
             print(self.line(now), file=self.stream, flush=True)
 
+    def update_to(self, done: int) -> None:
+        """Set the count of finished items (for callers that report done/total)."""
+        if done > self.done:
+            self.update(done - self.done)
+
+    def describe(self, text: str) -> None:
+        if self._bar is not None:
+            self._bar.set_postfix_str(text if not self.failed else f"{text}, failed={self.failed}")
+
     def line(self, now: float | None = None) -> str:
         elapsed = (now or time.monotonic()) - self._started
         rate = self.done / elapsed if elapsed > 0 else 0.0
@@ -59,3 +70,19 @@ class Progress:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def progress_callback(label: str, unit: str, stream=None, every: float = 10.0):
+    """`report(done, total)` for code that counts its own work (a study's runs, an animation's frames): a
+    `Progress` made at the first report, closed at the last."""
+    state = {}
+
+    def report(done: int, total: int) -> None:
+        if "progress" not in state:
+            state["progress"] = Progress(total, label, unit, stream=stream, every=every)
+        progress = state["progress"]
+        progress.update_to(done)
+        if done >= total:
+            progress.close()
+
+    return report

@@ -23,6 +23,7 @@ from ..results import atomic_write, check_output_folder, csv_bytes, write_run
 from ..scenario import load_scenario
 from .options import StopFlag, resolve_fmu
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
+from .progress import Progress, progress_callback
 from .processes import spawn_pool, stop_pool
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
@@ -53,26 +54,6 @@ PROFILES = {
 PAPER_RUNS = (("nominal", "pd"), ("nominal", "pd-fnn"), ("nominal", "pid"), ("nominal", "pid-fnn"),
               ("noisy", "pid"), ("noisy", "pid-fnn"), ("damping-steps", "pid"), ("damping-steps", "pid-fnn"))
 TAKEOVER_RATIO = 0.05  # RMS(tau_c) < 5 % of RMS(tau_n): the network has taken over
-
-
-class _Progress:
-    """One line per run on stderr; on a terminal it is redrawn with the run's percentage."""
-
-    def __init__(self, total: int, stream=sys.stderr):
-        self.total, self.stream, self.tty = total, stream, stream.isatty()
-        self.index, self.label = 0, ""
-
-    def start(self, label: str):
-        self.index += 1
-        self.label = label
-        if not self.tty:
-            print(f"[{self.index}/{self.total}] {label}", file=self.stream, flush=True)
-
-    def __call__(self, fraction: float):
-        if self.tty:
-            end = "\n" if fraction >= 1.0 else ""
-            print(f"\r[{self.index}/{self.total}] {self.label} {fraction * 100:5.1f} %", end=end, file=self.stream,
-                  flush=True)
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -179,9 +160,9 @@ def _runs(out, fmu_path, mode, profile, progress, stop_requested):
     """The eight runs (CSV + sidecar each) and metrics.csv."""
     results, metrics, takeover = {}, {}, {}
     for scenario_name, kind in PAPER_RUNS:
-        progress.start(f"{scenario_name} {kind}")
+        progress.describe(f"{scenario_name} {kind}")
         scenario = _profiled(load_scenario(scenario_name), profile)
-        result = run(scenario, kind, fmu_path, mode, progress=progress, stop_requested=stop_requested)
+        result = run(scenario, kind, fmu_path, mode, stop_requested=stop_requested)
         write_run(out / f"{scenario_name}_{kind}.csv", result, fmu_path)
         if result.interrupted:  # its rows so far are written, marked interrupted in the sidecar
             raise KeyboardInterrupt
@@ -192,6 +173,8 @@ def _runs(out, fmu_path, mode, profile, progress, stop_requested):
         metrics[(scenario_name, kind)] = run_metrics(result.array("time"), result.array("reference"),
                                                      result.array("omega"))
         takeover[(scenario_name, kind)] = takeover_ratios(result) if kind.endswith("fnn") else []
+        progress.update()
+    progress.close()
     columns = ("scenario", "controller", "segment", "t_start", "t_end", "reference") + METRIC_NAMES
     rows = [(s, k, i + 1, m["t_start"], m["t_end"], m["reference"], *(m[n] for n in METRIC_NAMES))
             for (s, k), ms in metrics.items() for i, m in enumerate(ms)]
@@ -213,7 +196,7 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     out = check_output_folder(out_dir)
     if (out / "report.md").is_file():  # an earlier report describes the runs about to be replaced: kept, and
         os.replace(out / "report.md", out / "report.previous.md")  # no longer looking current if this one stops
-    progress = _Progress(len(PAPER_RUNS), stream)
+    progress = Progress(len(PAPER_RUNS), "reproduce", unit="run", stream=stream)
     pool = seeds = ours = None
     if (os.cpu_count() or 1) >= 2:  # the seed batches, then our figures, on another core while this one works
         pool = spawn_pool(2)
@@ -258,7 +241,8 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         from .noise_study import write_noise_study
 
         study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
-                                progress=lambda m: print(f"noise study: {m}", file=stream, flush=True), workers=workers,
+                                progress=lambda stage: progress_callback(f"noise study, {stage}", "run", stream),
+                                workers=workers,
                                 stop_requested=stop_requested)
         study_section = write_noise_study(study, out)["section"]
     atomic_write(out / "report.md", _report(claims, metrics, paper_figures, figures, results, mode, profile, noise,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 
 from ..errors import UsageError
 from ..master import run
@@ -129,7 +128,9 @@ def _study_noise(args) -> int:
         raise UsageError(f"--scenario: {scenario.source} has no [noise] snr_db; the noise study needs one")
     fmu_path = resolve_fmu(args.fmu)
     check_output_folder(out)
-    progress = (lambda message: print(f"spherebot: {message}", file=sys.stderr, flush=True))
+    from cosim.apps.progress import progress_callback
+
+    progress = (lambda stage: progress_callback(f"noise study, {stage}", "run"))
     study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers, snr_levels=levels)
     written = write_noise_study(study, out)
     held = [c for c in study["cells"] if c["comparison"]["holds"]]
