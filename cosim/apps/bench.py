@@ -20,7 +20,6 @@ before and after.
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -145,119 +144,100 @@ def _casadi_loop(steps):
     return go
 
 
-def _closed_loop_function(h):
-    """The paper's PID + FNN and the plant's RK4 step as one CasADi SX Function (z, omega_d) -> z'."""
-    import casadi as ca
-
-    from controller.fnn import SIGMA_CEILING
-    from cosim.scenario import load_scenario
-    from plant_model import RobotParameters, equations
-
-    scenario = load_scenario("nominal")
-    cfg = scenario.controller_config("pid-fnn")
-    pv = RobotParameters(**scenario.plant).as_vector()
-    eom = equations()
-    z = ca.SX.sym("z", 4 + 12 + 9 + 4)
-    omega_d = ca.SX.sym("omega_d")
-    x, ca_, sa, cb, sb, f = z[0:4], z[4:7], z[7:10], z[10:13], z[13:16], z[16:25]
-    e_prev, ed_prev, integral, k = z[25], z[26], z[27], z[28]
-    e = omega_d - x[2]
-    ed = ca.if_else(k > 0, (e - e_prev) / h, 0)
-    edd = ca.if_else(k > 0, (ed - ed_prev) / h, 0)
-
-    def normalized(v, c, s):
-        ex = ((v - c) / s) ** 2
-        w = ca.exp(ca.mmin(ex) - ex)
-        return w / ca.sum1(w)
-
-    a, b = normalized(e, ca_, sa), normalized(ed, cb, sb)
-    W = ca.vec(ca.mtimes(b, a.T))  # index i*J + j: column-major of b a'
-    tau_n = ca.dot(W, f)
-    u = cfg.k_p * e + cfg.k_d * ed
-    integral_next = integral + u * h
-    tau_c = cfg.pi_proportional * u + cfg.pi_integral * integral_next
-    tau = tau_c - tau_n
-    gain = cfg.learning_rate * tau_c / (ca.fabs(tau_c) + cfg.delta)
-    f_next = f - h * gain / (ca.sumsqr(a) * ca.sumsqr(b)) * W
-
-    def sets(v, v_dot, c, s):
-        d = v - c
-        ss = ca.fmax(ca.sumsqr(d), cfg.sigma_floor**2)
-        return c + h * (v_dot + d * gain), ca.fmin(ca.fmax(s - h * (s + s**3 / ss) * gain, cfg.sigma_floor),
-                                                   SIGMA_CEILING)
-
-    ca_n, sa_n = sets(e, ed, ca_, sa)
-    cb_n, sb_n = sets(ed, edd, cb, sb)
-
-    def ode(xx):
-        return eom.ode(xx, tau, pv)
-
-    k1 = ode(x); k2 = ode(x + h / 2 * k1); k3 = ode(x + h / 2 * k2); k4 = ode(x + h * k3)
-    x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    z_next = ca.vertcat(x_next, ca_n, sa_n, cb_n, sb_n, f_next, e, ed, integral_next, k + 1)
-    from controller import FuzzyNeuralNetwork
-
-    fnn = FuzzyNeuralNetwork.from_config(cfg)
-    z0 = [0.0] * 4 + fnn.centres_a + fnn.widths_a + fnn.centres_b + fnn.widths_b + [0.0] * 9 + [0.0] * 4
-    return ca.Function("closed_loop", [z, omega_d], [z_next]), z0
-
-
-_DRIVER = r"""
-#include <stdio.h>
-#include <stdlib.h>
+_LOWER_BOUND_LOOP = r"""
+/* The compiled lower bound: one sampling period of the closed loop as one generated function (closed_loop), in
+ * a plain C loop: no FMI, no Python. Returns the final omega; *seconds the loop's time. */
+#include <string.h>
 #include <time.h>
-#include "closed_loop.h"
-int main(int argc, char **argv) {
-    long steps = atol(argv[1]), k;
-    double z[NZ] = {Z0}, z_next[NZ], omega_d;
-    const casadi_real *arg[closed_loop_SZ_ARG];
-    casadi_real *res[closed_loop_SZ_RES];
-    casadi_int iw[closed_loop_SZ_IW + 1];
-    casadi_real w[closed_loop_SZ_W + 1];
+
+double bench_loop(long steps, double h, double *z, int nz, double *seconds) {
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    closed_loop_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    const double *arg[8];
+    double *res[8], w[8192], z_next[256], reference;
+    casadi_int iw[64];
     struct timespec t0, t1;
-    int i;
+    if (sz_arg > 8 || sz_res > 8 || sz_w > 8192 || sz_iw > 64 || nz > 256) return -1.0;
     clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (k = 0; k < steps; k++) {
-        double t = k * H;
-        omega_d = t >= 10.0 - 1e-12 ? 1.5 : (t >= 5.0 - 1e-12 ? 2.0 : 1.0);
-        arg[0] = z; arg[1] = &omega_d; res[0] = z_next;
+    for (long step = 0; step < steps; step++) {
+        double t = step * h;
+        reference = t >= 10.0 - 1e-12 ? 1.5 : (t >= 5.0 - 1e-12 ? 2.0 : 1.0);
+        arg[0] = z; arg[1] = &reference; res[0] = z_next;
         closed_loop(arg, res, iw, w, 0);
-        for (i = 0; i < NZ; i++) z[i] = z_next[i];
+        memcpy(z, z_next, sizeof(double) * nz);
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);
-    printf("%.17g %.17g\n", (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec), z[2]);
-    return 0;
+    *seconds = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+    return z[2];
 }
 """
 
 
-def _compiled_lower_bound(steps):
+def _closed_loop_function(h: float):
+    """One sampling period of the nominal PID + FNN loop as one CasADi Function (z, reference) -> z', z the plant's
+    states then the controller's memory: the batch's two definitions inlined into one expression, the
+    controller step of `controller.symbolic` and the plant FMU's ODE of `fmu.plant` stepped by RK4 as the FMU's
+    doStep does. Returns it and the z it starts from."""
     import casadi as ca
+
+    from controller.symbolic import initial_state, settings_vector, state_size, step_function
+    from cosim.scenario import load_scenario
+    from fmu.plant import plant_functions
+    from plant_model import RobotParameters
+
+    scenario = load_scenario("nominal")
+    config = scenario.controller_config("pid-fnn")
+    step = step_function(config.n_error_sets, config.n_error_rate_sets)
+    ode = plant_functions()["model_ode"]
+    p_controller = ca.DM(settings_vector(config))
+    p_plant = ca.DM(RobotParameters(**scenario.plant).as_vector())
+    n_z = state_size(config.n_error_sets, config.n_error_rate_sets)
+    z = ca.SX.sym("z", 4 + n_z)
+    reference = ca.SX.sym("reference")
+    x, memory = z[:4], z[4:]
+    z_next, tau = step(memory, reference, x[2], h, p_controller)[:2]  # the SX Function inlined
+    k1 = ode(x, tau, p_plant)
+    k2 = ode(x + 0.5 * h * k1, tau, p_plant)
+    k3 = ode(x + 0.5 * h * k2, tau, p_plant)
+    k4 = ode(x + h * k3, tau, p_plant)
+    x_next = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return ca.Function("closed_loop", [z, reference], [ca.vertcat(x_next, z_next)]), [0.0] * 4 + initial_state(config)
+
+
+def _compiled_lower_bound(steps):
+    """The compiled closed loop (`_closed_loop_function` looped by `_LOWER_BOUND_LOOP`) from the build cache:
+    go() -> (seconds, final omega)."""
+    import ctypes
+
+    import casadi as ca
+
+    from fmu.cache import shared_library
+    from fmu.controller_build import CONTROLLER_CFLAGS
 
     h = 1e-3
     function, z0 = _closed_loop_function(h)
-    tmp = Path(tempfile.mkdtemp(prefix="spherebot-bench-"))
-    cwd = os.getcwd()
-    try:
-        os.chdir(tmp)
-        gen = ca.CodeGenerator("closed_loop.c", {"with_header": True})
-        gen.add(function)
-        gen.generate()
-    finally:
-        os.chdir(cwd)
-    driver = _DRIVER.replace("NZ", str(len(z0))).replace("{Z0}", "{" + ", ".join(repr(v) for v in z0) + "}")
-    driver = driver.replace("* H", f"* {h!r}")
-    (tmp / "main.c").write_text(driver)
-    compiler = os.environ.get("CC") or shutil.which("cc") or "gcc"
-    subprocess.run([compiler, "-O2", "-o", str(tmp / "loop"), str(tmp / "main.c"), str(tmp / "closed_loop.c"), "-lm"],
-                   check=True, capture_output=True)
+    generator = ca.CodeGenerator("closed_loop.c", {"with_header": False})
+    generator.add(function)
+    source = generator.dump()
+
+    def write(folder: Path) -> Path:
+        unity = folder / "lower_bound.c"
+        unity.write_text(source + _LOWER_BOUND_LOOP)
+        return unity
+
+    library = ctypes.CDLL(str(shared_library("bench_lower_bound", [source, _LOWER_BOUND_LOOP], write,
+                                             CONTROLLER_CFLAGS)))
+    loop = library.bench_loop
+    loop.restype = ctypes.c_double
+    doubles = ctypes.POINTER(ctypes.c_double)
+    loop.argtypes = [ctypes.c_long, ctypes.c_double, doubles, ctypes.c_int, doubles]
 
     def go():
-        out = subprocess.run([str(tmp / "loop"), str(steps)], check=True, capture_output=True, text=True).stdout
-        seconds, omega = map(float, out.split())
-        return seconds, omega
+        seconds = ctypes.c_double()
+        omega = loop(steps, h, (ctypes.c_double * len(z0))(*z0), len(z0), ctypes.byref(seconds))
+        return seconds.value, omega
 
-    return go, tmp
+    return go
 
 
 BATCH_PROCESS = """
@@ -341,7 +321,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     batch_size = 128
     batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
     run_batch(batch[:2], "pid-fnn", fmu_path)  # and the batch's closed loop
-    go_compiled, tmp = _compiled_lower_bound(steps)
+    go_compiled = _compiled_lower_bound(steps)
     results = {}
 
     def keep(name, fn):
@@ -362,17 +342,14 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         "(c) controller step alone": _timed(_controller_alone(steps)),
         "(c2) the same controller on NumPy arrays": _timed(_numpy_controller_alone(steps)),
         "(d) loop over the CasADi ODE Function": keep("casadi", _casadi_loop(steps)),
-        "(e) compiled lower bound (CasADi C, looped in C)": lambda: go_compiled()[0],
+        "(e) compiled lower bound (the closed loop as one generated function, looped in C)": lambda: go_compiled()[0],
         f"(g) batch of {batch_size} runs in lockstep (CS), per run": lambda: _timed(
             lambda: run_batch(batch, "pid-fnn", fmu_path))() / batch_size,
         "(f) plain NumPy loop": lambda: float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True,
                                                              text=True, check=True).stdout.split(",")[-1].split()[0]),
     }
-    try:
-        step_times = interleaved(per_step, repeats)
-        results["compiled"] = go_compiled()
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    step_times = interleaved(per_step, repeats)
+    results["compiled"] = go_compiled()
 
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run.csv"
@@ -428,7 +405,7 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
         line(f"| {name} | {_median(us):.2f} [{min(us):.2f}-{max(us):.2f}] | {ratio[0]:.4f} [{ratio[1]:.4f}-"
              f"{ratio[2]:.4f}] |")
     batch_name = f"(g) batch of {batch_size} runs in lockstep (CS), per run"
-    compiled_name = "(e) compiled lower bound (CasADi C, looped in C)"
+    compiled_name = "(e) compiled lower bound (the closed loop as one generated function, looped in C)"
     vs_compiled = paired_ratio(step_times, batch_name, compiled_name)
     vs_single = paired_ratio(step_times, "(b) CS master, fmi2DoStep", batch_name)
     line()
