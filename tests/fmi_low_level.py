@@ -6,9 +6,31 @@ import ctypes
 import shutil
 import tempfile
 
+import pytest
+
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+OK, DISCARD, ERROR = 0, 2, 3  # fmi2Status values
+
+
+def last_error(opened):
+    """The text of the last message the FMU logged."""
+    assert opened.messages, "no message reached the logger"
+    return opened.messages[-1][2]
+
+
+def expect_status(opened, status, call, *args, match):
+    """`call(*args)` fails with `status` and the FMU logs a message containing `match`."""
+    from fmpy.fmi1 import FMICallException
+
+    opened.messages.clear()
+    with pytest.raises(FMICallException) as raised:
+        call(*args)
+    assert raised.value.status == status
+    assert match in last_error(opened)
+
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p

@@ -9,7 +9,7 @@ from controller import ControllerConfig, make_controller
 from controller.batch import BatchController
 from cosim.batch import run_batch
 from cosim.errors import ConfigurationError
-from cosim.master import COLUMNS, run
+from cosim.master import run
 from cosim.scenario import load_scenario
 
 

@@ -20,8 +20,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from tests.helpers import short_scenario
+
 ROOT = Path(__file__).resolve().parent.parent
-SHORT = "[simulation]\nstop_time = {stop}\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n[noise]\nsnr_db = 20.0\n"
 STUDY = """
 [study]
 scenario = "short.toml"
@@ -128,7 +129,7 @@ def client_dir(tmp_path, fmu_path):
     """The client's folder: the study, its scenario, the FMU, and the client's own build cache."""
     folder = tmp_path / "client"
     folder.mkdir()
-    (folder / "short.toml").write_text(SHORT.format(stop=0.5))
+    (folder / "short.toml").write_text(short_scenario(0.5, snr_db=20.0))
     (folder / "study.toml").write_text(STUDY.format(draws=4))
     shutil.copyfile(fmu_path, folder / "SphericalRobot.fmu")
     return folder
@@ -195,7 +196,7 @@ def test_workers_that_share_no_files_with_the_client(tmp_path, client_dir):
 
 
 def test_a_worker_killed_mid_chunk_loses_no_case(tmp_path, client_dir):
-    (client_dir / "short.toml").write_text(SHORT.format(stop=3.0))
+    (client_dir / "short.toml").write_text(short_scenario(3.0, snr_db=20.0))
     (client_dir / "study.toml").write_text(STUDY.format(draws=8))
     with running(tmp_path, client_dir) as cluster:
         proc = start_sweep(client_dir, "--scheduler", cluster.address, "--chunk", "2")
@@ -258,7 +259,7 @@ def test_a_worker_without_the_package_is_named_before_any_case_runs(tmp_path, cl
 
 
 def test_a_scheduler_that_goes_away_ends_the_sweep_and_a_rerun_resumes(tmp_path, client_dir):
-    (client_dir / "short.toml").write_text(SHORT.format(stop=3.0))
+    (client_dir / "short.toml").write_text(short_scenario(3.0, snr_db=20.0))
     (client_dir / "study.toml").write_text(STUDY.format(draws=8))
     with running(tmp_path, client_dir, workers=1) as cluster:
         proc = start_sweep(client_dir, "--scheduler", cluster.address, "--chunk", "1")

@@ -22,7 +22,8 @@ from cosim.master import run
 from cosim.fmu_host import logging_callbacks
 from cosim.scenario import load_scenario
 from fmu.controller_model import INPUT_NAMES, OUTPUT_NAMES, controller_model, parameter_values
-from tests.test_symbolic_controller import CASES, closed_loop_inputs
+from tests.helpers import CONTROLLER_CASES as CASES
+from tests.helpers import closed_loop_inputs
 
 
 @pytest.fixture(scope="session")
@@ -223,7 +224,7 @@ def test_the_fmu_suite_covers_the_controller(controller_fmu):
     import ctypes
 
     from tests.fmi_low_level import Opened
-    from tests.test_fmu import ERROR, expect_status
+    from tests.fmi_low_level import ERROR, expect_status
 
     cs = Opened(str(controller_fmu), "CS").instantiate()
     other = Opened(str(controller_fmu), "CS").instantiate()

@@ -17,7 +17,7 @@ from fmpy.validation import validate_fmu
 
 from fmu import build_fmu
 from fmu.variables import BY_NAME, VARIABLES
-from tests.test_sanitizers import sanitizer_runtime
+from tests.helpers import sanitizer_runtime
 
 ROOT = Path(__file__).resolve().parent.parent
 INPUT = np.array([(0.0, 0.3), (1.0, 0.3), (1.0, -0.2), (3.0, -0.2)], dtype=[("time", float), ("tau", float)])

@@ -8,15 +8,13 @@ import casadi as ca
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2EventInfo
 from fmpy.validation import validate_fmu
 
 from fmu.variables import BY_NAME, VARIABLES
 from plant_model import PARAMETER_NAMES, RobotParameters
-from tests.fmi_low_level import Opened
+from tests.fmi_low_level import ERROR, Opened, expect_status, last_error
 
-OK, DISCARD, ERROR = 0, 2, 3
 STATES = ["theta", "alpha", "theta_dot", "alpha_dot"]
 
 
@@ -196,19 +194,6 @@ def test_save_restore_and_serialize_reproduce_a_trajectory(cs, fmu_path):
         assert np.array_equal(run_cs(other, 500), first)
     finally:
         other.close()
-
-
-def last_error(opened):
-    assert opened.messages, "no message reached the logger"
-    return opened.messages[-1][2]
-
-
-def expect_status(opened, status, call, *args, match):
-    opened.messages.clear()
-    with pytest.raises(FMICallException) as raised:
-        call(*args)
-    assert raised.value.status == status
-    assert match in last_error(opened)
 
 
 def test_null_pointers_are_errors(me):

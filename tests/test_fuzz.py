@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_sanitizers import sanitizer_runtime
+from tests.helpers import sanitizer_runtime
 
 pytestmark = pytest.mark.slow  # 100,000 random FMI calls under sanitizers
 

@@ -7,17 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import sanitizer_runtime
+
 pytestmark = pytest.mark.slow  # ASan/UBSan builds and child test runs
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def sanitizer_runtime() -> str:
-    cc = os.environ.get("CC", "cc")
-    path = subprocess.run([cc, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
-    if not path or not os.path.isabs(path) or not os.path.exists(path):
-        pytest.fail(f"the compiler '{cc}' has no AddressSanitizer runtime (libasan.so): install gcc's libasan")
-    return path
 
 
 def run_sanitized(fmu_cache, *pytest_args):

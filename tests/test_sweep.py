@@ -13,15 +13,9 @@ import pytest
 from cosim.cli import main
 from cosim.errors import ConfigurationError
 from cosim.apps.sweep import load_study
+from tests.helpers import short_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-SHORT = """
-[simulation]
-stop_time = 0.5
-step = 0.001
-[reference]
-steps = [[0.0, 1.0]]
-"""
 STUDY = """
 [study]
 scenario = "short.toml"
@@ -39,7 +33,7 @@ seed = 3
 
 @pytest.fixture
 def study_dir(tmp_path):
-    (tmp_path / "short.toml").write_text(SHORT)
+    (tmp_path / "short.toml").write_text(short_scenario(0.5))
     (tmp_path / "study.toml").write_text(STUDY)
     return tmp_path
 
@@ -112,7 +106,7 @@ def test_sweep_on_an_existing_scheduler(study_dir, fmu_path):
 
 @pytest.mark.slow
 def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
-    (study_dir / "short.toml").write_text(SHORT.replace("stop_time = 0.5", "stop_time = 4.0"))
+    (study_dir / "short.toml").write_text(short_scenario(4.0))
     (study_dir / "many.toml").write_text(STUDY.replace("draws = 2", "draws = 10"))
     out = study_dir / "many"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study_dir / "many.toml"), "--out",
@@ -158,7 +152,7 @@ def test_chunked_results_equal_single_runs(study_dir, fmu_path):
 def test_a_killed_worker_loses_no_case(study_dir, fmu_path):
     import psutil
 
-    (study_dir / "short.toml").write_text(SHORT.replace("stop_time = 0.5", "stop_time = 3.0"))
+    (study_dir / "short.toml").write_text(short_scenario(3.0))
     (study_dir / "many.toml").write_text(STUDY.replace("draws = 2", "draws = 8"))
     out = study_dir / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study_dir / "many.toml"), "--out",

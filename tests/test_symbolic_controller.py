@@ -3,7 +3,6 @@ controller step by step, evaluated by CasADi and as generated C compiled by gcc.
 controller FMU (issue 16) and of a compiled batch step."""
 
 import ctypes
-import dataclasses
 import shutil
 import subprocess
 
@@ -12,24 +11,8 @@ import pytest
 
 from controller import make_controller
 from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout, step_function
-from cosim.master import run
-from cosim.scenario import load_scenario
-
-CASES = [("nominal", "pid-fnn", {}), ("nominal", "pd-fnn", {}), ("nominal", "pid", {}), ("nominal", "pd", {}),
-         ("noisy", "pid-fnn", {}),  # derivative spikes: where a one-ulp difference (CasADi's x**3) showed
-         ("damping-steps", "pid-fnn", {}),
-         ("nominal", "pid-fnn", {"width_law": "per-set", "learning_dead_zone": 0.01, "derivative_time_constant": 0.01}),
-         ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0}),
-         ("nominal", "pid-fnn", {"learning_law": "discrete"}), ("noisy", "pid-fnn", {"learning_law": "discrete"}),
-         ("nominal", "pid", {"derivative_on": "measurement"}),
-         ("noisy", "pd-fnn", {"derivative_on": "measurement", "learning_law": "discrete"})]
-
-
-def closed_loop_inputs(fmu_path, scenario, kind, settings, seconds=6.0):
-    """The reference and the measured omega of a real closed-loop run: what each controller is fed."""
-    s = dataclasses.replace(load_scenario(scenario), controller=settings, stop_time=seconds)
-    result = run(s, kind, fmu_path, "cs")
-    return s.controller_config(kind), result.array("reference"), result.array("omega_measured")
+from tests.helpers import CONTROLLER_CASES as CASES
+from tests.helpers import closed_loop_inputs
 
 
 @pytest.mark.parametrize("scenario, kind, settings", CASES)

@@ -1,0 +1,47 @@
+"""Helpers several test modules share (test modules import from here, never from each other)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+
+import pytest
+
+# Closed loops whose reference and measured omega feed the controller's other implementations (the symbolic
+# step, its C, the controller FMU): every kind, noise, damping steps, the opt-in laws, another network shape.
+CONTROLLER_CASES = [
+    ("nominal", "pid-fnn", {}), ("nominal", "pd-fnn", {}), ("nominal", "pid", {}), ("nominal", "pd", {}),
+    ("noisy", "pid-fnn", {}),  # derivative spikes: where a one-ulp difference (CasADi's x**3) showed
+    ("damping-steps", "pid-fnn", {}),
+    ("nominal", "pid-fnn", {"width_law": "per-set", "learning_dead_zone": 0.01, "derivative_time_constant": 0.01}),
+    ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0}),
+    ("nominal", "pid-fnn", {"learning_law": "discrete"}), ("noisy", "pid-fnn", {"learning_law": "discrete"}),
+    ("nominal", "pid", {"derivative_on": "measurement"}),
+    ("noisy", "pd-fnn", {"derivative_on": "measurement", "learning_law": "discrete"}),
+]
+
+
+def closed_loop_inputs(fmu_path, scenario, kind, settings, seconds=6.0):
+    """The config, reference and measured omega of a real closed-loop run: what each controller is fed."""
+    from cosim.master import run
+    from cosim.scenario import load_scenario
+
+    s = dataclasses.replace(load_scenario(scenario), controller=settings, stop_time=seconds)
+    result = run(s, kind, fmu_path, "cs")
+    return s.controller_config(kind), result.array("reference"), result.array("omega_measured")
+
+
+def short_scenario(stop_time: float = 0.5, snr_db: float | None = None) -> str:
+    """A scenario file's text: one reference step to 1 rad/s over `stop_time` s at 1 ms, noisy if `snr_db`."""
+    text = f"[simulation]\nstop_time = {stop_time}\nstep = 0.001\n[reference]\nsteps = [[0.0, 1.0]]\n"
+    return text + (f"[noise]\nsnr_db = {snr_db}\n" if snr_db is not None else "")
+
+
+def sanitizer_runtime() -> str:
+    """The compiler's AddressSanitizer runtime (libasan.so), for LD_PRELOAD."""
+    cc = os.environ.get("CC", "cc")
+    path = subprocess.run([cc, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    if not path or not os.path.isabs(path) or not os.path.exists(path):
+        pytest.fail(f"the compiler '{cc}' has no AddressSanitizer runtime (libasan.so): install gcc's libasan")
+    return path
