@@ -8,11 +8,12 @@ import platform
 import tempfile
 from pathlib import Path
 
-from fmu.files import atomic_write, file_digest, new_file_mode
+from fmu.files import atomic_write, file_digest, write_files
 
 from .errors import ConfigurationError
 
-__all__ = ["check_output_folder", "check_output_path", "atomic_write", "write_files", "csv_bytes", "write_csv",
+__all__ = ["check_output_folder", "check_output_path", "atomic_write", "write_files", "csv_bytes", "table_bytes",
+           "write_csv",
            "write_run", "sidecar_bytes", "sidecar_path", "file_sha256"]
 
 
@@ -103,47 +104,18 @@ def check_output_path(path, inputs=(), sidecar: bool = True) -> Path:
     return path
 
 
-def write_files(folder, files: dict[str, bytes]) -> None:
-    """Write several files into `folder` as one set: all of them new, or (on any failure) all as they were.
-
-    Each is staged beside its final name first (modes from the umask, as `atomic_write`); then each is renamed
-    over its target, the target's old version kept under a temporary link until every rename has succeeded,
-    and put back if one fails.
-    """
-    folder = Path(folder)
-    staged, kept, done = {}, {}, []
-    try:
-        for name, data in files.items():
-            mode = new_file_mode(folder / name)
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial", dir=folder)
-            staged[name] = tmp
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, mode)
-        for name in files:
-            if (folder / name).is_file():
-                kept[name] = tempfile.mktemp(prefix=f".{name}.", suffix=".previous", dir=folder)
-                os.link(folder / name, kept[name])
-        for name, tmp in staged.items():
-            os.replace(tmp, folder / name)
-            done.append(name)
-    except BaseException:
-        for name in done:  # put the old set back
-            if name in kept:
-                os.replace(kept.pop(name), folder / name)
-            else:
-                (folder / name).unlink(missing_ok=True)
-        raise
-    finally:
-        for path in [*staged.values(), *kept.values()]:
-            Path(path).unlink(missing_ok=True)
-
-
 def csv_bytes(columns, rows) -> bytes:
     """CSV text; floats as repr, the shortest string that reads back to the same double."""
     return b"".join(_csv_chunks(columns, rows))
+
+
+def table_bytes(columns, rows) -> bytes:
+    """CSV text of a table whose cells mix labels and numbers: text as it is, numbers as `csv_bytes` writes them."""
+    def cell(value):
+        return value if isinstance(value, str) else repr(value)
+
+    lines = [",".join(columns)] + [",".join(map(cell, row)) for row in rows]
+    return ("\n".join(lines) + "\n").encode()
 
 
 def _csv_chunks(columns, rows, lines_per_chunk: int = 10_000):

@@ -4,7 +4,8 @@
 atomic; the same suffix, for writers that choose a format by it); when the block ends without an
 exception the file gets its mode (the replaced file's, or what the umask leaves of rw-rw-rw-) and is
 renamed over `target`, else it is removed. A reader sees the old file or the new one, never half.
-Everything that writes a result or a cache entry goes through it (here in `fmu`, the lowest layer
+`write_files(folder, files)` does the same for a set of files that belong together (all new, or all as
+they were). Everything that writes a result or a cache entry goes through them (here in `fmu`, the lowest layer
 that writes files, so that the build cache and the co-simulation share it).
 """
 
@@ -17,7 +18,7 @@ import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write", "file_digest", "new_file_mode"]
+__all__ = ["atomic_path", "atomic_write", "file_digest", "new_file_mode", "write_files"]
 
 
 def new_file_mode(path) -> int:
@@ -59,6 +60,44 @@ def atomic_write(path, data, sync: bool = True) -> None:
             f.flush()
             if sync:
                 os.fsync(f.fileno())
+
+
+def write_files(folder, files: dict[str, bytes]) -> None:
+    """Write several files into `folder` as one set: all of them new, or (on any failure) all as they were.
+
+    Each is staged beside its final name first (modes as `atomic_path` gives them); then each is renamed
+    over its target, the target's old version kept under a temporary link until every rename has succeeded,
+    and put back if one fails.
+    """
+    folder = Path(folder)
+    staged, kept, done = {}, {}, []
+    try:
+        for name, data in files.items():
+            mode = new_file_mode(folder / name)
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial", dir=folder)
+            staged[name] = tmp
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, mode)
+        for name in files:
+            if (folder / name).is_file():
+                kept[name] = tempfile.mktemp(prefix=f".{name}.", suffix=".previous", dir=folder)
+                os.link(folder / name, kept[name])
+        for name, tmp in staged.items():
+            os.replace(tmp, folder / name)
+            done.append(name)
+    except BaseException:
+        for name in done:  # put the old set back
+            if name in kept:
+                os.replace(kept.pop(name), folder / name)
+            else:
+                (folder / name).unlink(missing_ok=True)
+        raise
+    finally:
+        for path in [*staged.values(), *kept.values()]:
+            Path(path).unlink(missing_ok=True)
 
 
 def file_digest(path) -> str:

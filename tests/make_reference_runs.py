@@ -8,7 +8,7 @@ from pathlib import Path
 
 from cosim.master import COLUMNS, run
 from cosim.apps.reproduce import PAPER_RUNS
-from cosim.results import csv_bytes
+from cosim.results import table_bytes
 from cosim.scenario import load_scenario
 from fmu import build_fmu
 
@@ -26,5 +26,5 @@ def sampled_rows(fmu_path):
 
 if __name__ == "__main__":
     rows = list(sampled_rows(build_fmu()))
-    OUT.write_bytes(csv_bytes(("run",) + COLUMNS, rows).replace(b"'", b""))
+    OUT.write_bytes(table_bytes(("run",) + COLUMNS, rows))
     print(f"{OUT}: {len(rows)} rows")

@@ -30,7 +30,7 @@ import numpy as np
 from ..batch import BATCH_RUNS, run_batches
 from ..metrics import (MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, TAIL_WINDOW, mean_interval,
                        noise_run_metrics)
-from ..results import atomic_write, csv_bytes
+from ..results import atomic_write, table_bytes
 from ..scenario import Scenario, load_scenario
 
 __all__ = ["READINGS", "DERIVATIVES", "LEARNING_LAWS", "COMPARED", "compare_runs", "noise_study", "verdict_over_levels",
@@ -500,7 +500,7 @@ def write_noise_study(study: dict, out_dir) -> dict:
     """noise_study.csv (one row per run and segment), noise_study.png, noise_study.md and, over several SNR
     levels, noise_vs_snr.png into out_dir."""
     out = Path(out_dir)
-    atomic_write(out / "noise_study.csv", csv_bytes(SEGMENT_COLUMNS, study["rows"]).replace(b"'", b""))
+    atomic_write(out / "noise_study.csv", table_bytes(SEGMENT_COLUMNS, study["rows"]))
     figure(study, out / "noise_study.png")
     written = {"csv": out / "noise_study.csv", "figure": out / "noise_study.png", "report": out / "noise_study.md"}
     if len(study["levels"]) > 1:

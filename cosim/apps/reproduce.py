@@ -19,7 +19,7 @@ from ..metrics import (
     run_metrics,
     takeover_ratios,
 )
-from ..results import atomic_write, check_output_folder, csv_bytes, write_run
+from ..results import atomic_write, check_output_folder, table_bytes, write_run
 from ..scenario import load_scenario
 from .options import StopFlag, resolve_fmu
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
@@ -178,8 +178,7 @@ def _runs(out, fmu_path, mode, profile, progress, stop_requested):
     columns = ("scenario", "controller", "segment", "t_start", "t_end", "reference") + METRIC_NAMES
     rows = [(s, k, i + 1, m["t_start"], m["t_end"], m["reference"], *(m[n] for n in METRIC_NAMES))
             for (s, k), ms in metrics.items() for i, m in enumerate(ms)]
-    atomic_write(out / "metrics.csv", csv_bytes(columns, [tuple(map(str, r[:3])) + r[3:] for r in rows])
-                 .replace(b"'", b""))
+    atomic_write(out / "metrics.csv", table_bytes(columns, [tuple(map(str, r[:3])) + r[3:] for r in rows]))
     return results, metrics, takeover
 
 
@@ -230,8 +229,8 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         raise
     if pool is not None:
         pool.shutdown()
-    atomic_write(out / "noisy_seeds_metrics.csv", csv_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
-                                                            noise["rows"]).replace(b"'", b""))
+    atomic_write(out / "noisy_seeds_metrics.csv", table_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
+                                                              noise["rows"]))
     nominal = load_scenario("nominal")
     k_p = nominal.controller_config("pd").k_p
     claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p, noise)

@@ -65,7 +65,7 @@ def main(args) -> int:
     if args.seeds is not None or args.workers is not None or args.snr is not None:
         raise UsageError("--seeds, --snr and --workers belong to 'study noise'; 'study learning-rate' takes --rates")
     from cosim.apps.studies import STUDY_COLUMNS, learning_rate_study
-    from cosim.results import atomic_write, check_output_path, csv_bytes
+    from cosim.results import atomic_write, check_output_path, table_bytes
     from cosim.scenario import load_scenario
 
     out = check_output_path(args.out, [args.scenario, args.fmu], sidecar=False) if args.out else None
@@ -82,7 +82,7 @@ def main(args) -> int:
     for row in rows:
         print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
     if out:
-        atomic_write(out, csv_bytes(STUDY_COLUMNS, [(r[0], r[1], *r[2:]) for r in rows]).replace(b"'", b""))
+        atomic_write(out, table_bytes(STUDY_COLUMNS, rows))
     return 0
 
 
