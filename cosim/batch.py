@@ -221,7 +221,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
         rate = float(z[i, layout])
         held = rate < configs[i].learning_rate if configs[i].uses_fnn and rows >= 2 else None
         result = RunResult(scenario=s, kind=kind, mode="cs", columns=names, _rows=None, data=data,
-                           controller_settings=asdict(configs[i]), noise_std=sigmas[i],
+                           controller_settings=asdict(configs[i]), controller_step="compiled", noise_std=sigmas[i],
                            noise_signal_power=powers[i], fmu_guid=fmu0.guid, wall_time=wall / n,
                            theorem1_condition_held=held, max_abs_tau_rate=rate)
         if ended[i] == 1:

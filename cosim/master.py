@@ -60,6 +60,7 @@ class RunResult:
     noise_signal_power: float | None = None  # the noise-free signal's mean square, where snr_of = "signal"
     coupling: str = "immediate"  # COUPLINGS
     controller_fmu: str | None = None  # the controller FMU stepped in place of the Python controller
+    controller_step: str = "python"  # what computed the controller's steps: "python", "compiled" or "fmu"
 
     @property
     def rows(self) -> list:
@@ -189,7 +190,7 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
         try:
             return _run(scenario, kind, fmu_path, mode, controller, config, started, substeps=substeps, solver=solver,
                         log_parameters=log_parameters, progress=progress, stop_requested=stop_requested,
-                        coupling=coupling, controller_fmu=controller_fmu)
+                        coupling=coupling, controller_fmu=controller_fmu, controller_step="fmu")
         finally:
             controller.close()
     if compiled_controller:  # the same step compiled from controller.symbolic: the same doubles, faster
@@ -199,11 +200,12 @@ def run(scenario: Scenario, kind: str, fmu_path, mode: str = "me", *, substeps: 
     else:
         controller = make_controller(config)
     return _run(scenario, kind, fmu_path, mode, controller, config, started, substeps=substeps, solver=solver,
-                log_parameters=log_parameters, progress=progress, stop_requested=stop_requested, coupling=coupling)
+                log_parameters=log_parameters, progress=progress, stop_requested=stop_requested, coupling=coupling,
+                controller_step="compiled" if compiled_controller else "python")
 
 
 def _run(scenario, kind, fmu_path, mode, controller, config, started, *, substeps, solver, log_parameters, progress,
-         stop_requested, coupling, controller_fmu=None) -> RunResult:
+         stop_requested, coupling, controller_fmu=None, controller_step="python") -> RunResult:
     fnn = controller.fnn
     leading = result_columns(scenario, coupling)
     columns = leading + (_parameter_columns(fnn) if (log_parameters and fnn is not None) else ())
@@ -215,7 +217,8 @@ def _run(scenario, kind, fmu_path, mode, controller, config, started, *, substep
                                  stop_requested=stop_requested, coupling=coupling))
     result = RunResult(scenario=scenario, kind=kind, mode=mode, columns=columns, controller_settings=asdict(config),
                        noise_std=noise_std(scenario, power), noise_signal_power=power, coupling=coupling,
-                       controller_fmu=str(controller_fmu) if controller_fmu is not None else None)
+                       controller_fmu=str(controller_fmu) if controller_fmu is not None else None,
+                       controller_step=controller_step)
     h, n_steps = scenario.step, scenario.steps
     zeta = scenario.initial_zeta()
     damping = list(scenario.damping)

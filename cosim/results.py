@@ -167,6 +167,7 @@ def sidecar(result, fmu_path) -> dict:
         "controller_settings": result.controller_settings,
         "mode": result.mode,
         "coupling": result.coupling,
+        "controller_step": result.controller_step,
         "controller_fmu": ({"path": result.controller_fmu, "sha256": file_sha256(result.controller_fmu)}
                            if result.controller_fmu else None),
         "parameters": resolved,

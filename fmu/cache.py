@@ -74,8 +74,32 @@ def _identity(resolved: str) -> str:
 
 
 def compiler_identity() -> str:
-    """The compiler's resolved path and its first `--version` line: another compiler, another key."""
-    return _identity(os.path.realpath(compiler()))
+    """The compiler's resolved path and its first `--version` line: another compiler, another key.
+
+    Remembered in the cache per the compiler file's path, size and modification time (as the FMU's key is per
+    its inputs' fingerprint), so that a run whose libraries are current starts no `cc --version`.
+    """
+    resolved = os.path.realpath(compiler())
+    try:
+        st = os.stat(resolved)
+        stamp = hashlib.sha256(f"{resolved}\0{st.st_size}\0{st.st_mtime_ns}".encode()).hexdigest()[:40]
+        memo = cache_directory() / "keys" / f"compiler-{stamp}"
+    except OSError:
+        memo = None
+    try:
+        known = memo.read_text() if memo is not None else ""
+    except (OSError, UnicodeDecodeError):
+        known = ""
+    if known.startswith(resolved + "\0"):
+        return known
+    identity = _identity(resolved)
+    if memo is not None:
+        try:
+            memo.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(memo, identity.encode())
+        except OSError:
+            pass  # a read-only cache: the identity is asked for again next time
+    return identity
 
 
 def _seal_path(entry: Path) -> Path:

@@ -23,7 +23,11 @@ print(json.dumps({"status": status, "modules": sorted(m for m in sys.modules
 
 
 def test_a_paper_run_imports_no_casadi_and_compiles_nothing(fmu_path, tmp_path):
-    # fmu_path built the FMU into this session's cache; the child finds it current there.
+    """simulate's default steps the compiled controller: with it and the FMU current in the cache (fmu_path built
+    the FMU into this session's cache, the controller step is built here), the child compiles nothing."""
+    from fmu.controller_build import controller_library
+
+    controller_library(3, 3)
     done = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path / "r.csv")], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -75,17 +75,58 @@ def test_generated_c_equals_the_python_controller(fmu_path, tmp_path):
     assert worst <= 1e-12
 
 
-@pytest.mark.parametrize("scenario, kind", [("noisy", "pid-fnn"), ("damping-steps", "pd-fnn"), ("nominal", "pid")])
-def test_simulate_with_the_compiled_controller_writes_the_same_bytes(fmu_path, tmp_path, scenario, kind):
-    """The compiled step in the master: the same CSV to the byte, even in the chaotic noisy loop."""
+OPT_IN = """[simulation]
+stop_time = 6.0
+step = 0.001
+[plant]
+zeta = 0.5
+[reference]
+steps = [[0.0, 1.0], [3.0, 2.0]]
+[noise]
+snr_db = 20.0
+seed = 3
+[controller]
+learning_law = "discrete"
+derivative_on = "measurement"
+"""
+
+
+@pytest.mark.parametrize("scenario, kind", [("noisy", "pid-fnn"), ("damping-steps", "pd-fnn"), ("nominal", "pid"),
+                                            ("opt-in", "pid-fnn")])
+def test_simulate_steps_the_compiled_controller_by_default_with_the_python_ones_bytes(fmu_path, tmp_path, scenario,
+                                                                                        kind):
+    """simulate's default, the compiled step, writes the Python reference's CSV to the byte, even in the chaotic
+    noisy loop and under the opt-in derivative and learning law; the sidecar says which stepped."""
+    import json
+
     from cosim.cli import main
 
+    if scenario == "opt-in":
+        scenario = str(tmp_path / "opt-in.toml")
+        (tmp_path / "opt-in.toml").write_text(OPT_IN)
     paths = {}
-    for compiled in (False, True):
-        paths[compiled] = tmp_path / f"{compiled}.csv"
-        assert main(["simulate", "--scenario", scenario, "--controller", kind, "--out", str(paths[compiled]),
-                     "--fmu", str(fmu_path)] + (["--compiled-controller"] if compiled else [])) == 0
-    assert paths[True].read_bytes() == paths[False].read_bytes()
+    for choice in ("default", "--python-controller", "--compiled-controller"):
+        paths[choice] = tmp_path / f"{choice.strip('-')}.csv"
+        assert main(["simulate", "--scenario", scenario, "--controller", kind, "--out", str(paths[choice]),
+                     "--fmu", str(fmu_path)] + ([choice] if choice != "default" else [])) == 0
+    assert paths["default"].read_bytes() == paths["--python-controller"].read_bytes()
+    assert paths["default"].read_bytes() == paths["--compiled-controller"].read_bytes()
+    steps = {c: json.loads(p.with_suffix(".json").read_text())["controller_step"] for c, p in paths.items()}
+    assert steps == {"default": "compiled", "--python-controller": "python", "--compiled-controller": "compiled"}
+
+
+def test_log_parameters_steps_the_python_controller(fmu_path, tmp_path, capsys):
+    import json
+
+    from cosim.cli import main
+
+    out = tmp_path / "r.csv"
+    assert main(["simulate", "--scenario", "nominal", "--controller", "pd-fnn", "--out", str(out), "--fmu",
+                 str(fmu_path), "--log-parameters"]) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["controller_step"] == "python"
+    assert main(["simulate", "--scenario", "nominal", "--controller", "pd-fnn", "--out", str(out), "--fmu",
+                 str(fmu_path), "--python-controller", "--compiled-controller"]) == 2
+    assert "--python-controller: means nothing with --compiled-controller" in capsys.readouterr().err
 
 
 def test_the_compiled_controller_refuses_what_it_cannot_do(fmu_path, tmp_path, capsys):

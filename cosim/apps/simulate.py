@@ -22,7 +22,11 @@ def add_arguments(parser) -> None:
                         help="the master's integrator in me mode: fixed-step RK4 or FMPy's CVode (default rk4)")
     parser.add_argument("--log-parameters", action="store_true", help="add the FNN's parameters as columns")
     parser.add_argument("--compiled-controller", action="store_true",
-                        help="step the controller as C generated from its symbolic definition (same numbers, faster)")
+                        help="step the controller as C generated from its symbolic definition (the default where a C "
+                             "compiler is found; same numbers, faster)")
+    parser.add_argument("--python-controller", action="store_true",
+                        help="step the readable Python controller (the reference; needed for --log-parameters, "
+                             "chosen by it)")
     parser.add_argument("--controller-fmu", metavar="PATH",
                         help="step this FNNController.fmu (spherebot build-controller-fmu) in place of the Python "
                              "controller (same numbers)")
@@ -51,9 +55,12 @@ def main(args) -> int:
     if args.log_parameters and (args.compiled_controller or args.controller_fmu):
         raise UsageError("--log-parameters: a compiled controller keeps the FNN's parameters in C; allowed: without "
                          "--compiled-controller and --controller-fmu")
-    if args.compiled_controller and args.controller_fmu:
-        raise UsageError("--compiled-controller: means nothing with --controller-fmu (the FMU is compiled); allowed: "
-                         "one of them")
+    chosen = [name for name, given in (("--compiled-controller", args.compiled_controller),
+                                       ("--python-controller", args.python_controller),
+                                       ("--controller-fmu", args.controller_fmu)) if given]
+    if len(chosen) > 1:
+        raise UsageError(f"{chosen[1]}: means nothing with {chosen[0]} (each chooses what steps the controller); "
+                         "allowed: one of --compiled-controller, --python-controller, --controller-fmu")
     if args.log_parameters and not args.controller.endswith("-fnn"):
         raise UsageError(f"--log-parameters: {args.controller} has no FNN whose parameters could be logged; allowed: "
                          "with pd-fnn or pid-fnn")
@@ -66,12 +73,15 @@ def main(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.seeds is not None:
         return _simulate_seeds(args, scenario, out)
+    # the compiled step by default (the same numbers, faster) where it can be built, else the Python reference
+    compiled = args.compiled_controller or not (args.python_controller or args.controller_fmu or args.log_parameters
+                                                or not _compiler_found())
     fmu_path = resolve_fmu(args.fmu)
     stop = StopFlag().install()
     try:
         result = run(scenario, args.controller, fmu_path, args.mode, substeps=args.substeps, solver=args.solver,
                      log_parameters=args.log_parameters, stop_requested=stop,
-                     compiled_controller=args.compiled_controller, controller_fmu=args.controller_fmu,
+                     compiled_controller=compiled, controller_fmu=args.controller_fmu,
                      coupling=args.coupling)
     finally:
         stop.restore()
@@ -91,6 +101,17 @@ def main(args) -> int:
     print(f"{out}: {len(result.rows)} rows, {scenario.name} with {args.controller} ({args.mode}), "
           f"{result.wall_time:.2f} s")
     return 0
+
+
+def _compiler_found() -> bool:
+    from fmu.cache import compiler
+    from fmu.errors import BuildError
+
+    try:
+        compiler()
+    except BuildError:
+        return False
+    return True
 
 
 MAX_SEEDS = 10_000  # runs of one `simulate --seeds`, each its own CSV; larger studies are what `sweep` is for
@@ -141,8 +162,9 @@ def _simulate_seeds(args, scenario, out) -> int:
 
     if args.mode != "cs":
         raise UsageError("--seeds runs a lockstep batch, which steps the FMU in Co-Simulation; use --mode cs")
-    if args.controller_fmu or args.coupling != "immediate":
-        option = "--controller-fmu" if args.controller_fmu else "--coupling"
+    if args.controller_fmu or args.python_controller or args.coupling != "immediate":
+        option = ("--controller-fmu" if args.controller_fmu else "--python-controller" if args.python_controller
+                  else "--coupling")
         raise UsageError(f"{option}: a batch over --seeds steps the compiled controller and couples immediately; "
                          "allowed: one run at a time")
     if args.log_parameters:
