@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .cache import cache_directory, compile_shared
+from .cache import ZIG_FLAGS, cache_directory, compile_cross, compile_shared
 from .cache import compiler as _compiler
 from .cache import compiler_identity as _compiler_identity
 from .cache import intact as _intact
@@ -54,7 +54,6 @@ STANDARDS = {
 }
 # -ffp-contract=off: clang fuses a*b + c into one rounding where the target has FMA (every aarch64), gcc on
 # x86-64 does not; without fusing every platform's binary computes the same doubles as the linux64 one.
-ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden", "-ffp-contract=off")
 
 
 @dataclass(frozen=True)
@@ -219,31 +218,10 @@ def _write_sources(src: Path, guid: str, standard: Standard, model: Model) -> li
     return ["all.c"]
 
 
-def zig_command() -> list[str]:
-    """How to run zig's C compiler from the `ziglang` package (the `cross` extra)."""
-    import importlib.util
-    import sys
-
-    if importlib.util.find_spec("ziglang") is None:
-        raise BuildError("cross-compiling needs zig: pip install 'spherebot-cosim[cross]' (the ziglang package)")
-    return [sys.executable, "-m", "ziglang", "cc"]
-
-
 def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
-    """Compile sources/all.c into `library` for an FMI platform with zig's clang."""
-    import shutil
-    import subprocess
-    import tempfile
-
-    zig_target, _ = PLATFORMS[platform]
-    with tempfile.TemporaryDirectory(prefix="spherebot-zig-") as tmp:
-        output = Path(tmp) / library.name  # zig writes .lib/.pdb beside a DLL: keep those out of the FMU
-        cmd = [*zig_command(), "-target", zig_target, *ZIG_FLAGS, "-I", str(sources), "-o", str(output),
-               str(sources / "all.c")]
-        done = subprocess.run(cmd, capture_output=True, text=True)
-        if done.returncode != 0:
-            raise BuildError(f"cross-compiling the FMU for {platform} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
-        shutil.copyfile(output, library)
+    """Compile sources/all.c into `library` for an FMI platform (`PLATFORMS`) with zig's clang."""
+    compile_cross(sources / "all.c", library, PLATFORMS[platform][0], ZIG_FLAGS, what=f"the FMU for {platform}",
+                  include=sources)
 
 
 def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...], standard: Standard,

@@ -26,8 +26,8 @@ from typing import Callable, Iterable
 from .errors import BuildError
 from .files import atomic_path, atomic_write, file_digest
 
-__all__ = ["cache_directory", "compile_shared", "compiler", "compiler_identity", "install", "intact", "seal",
-           "shared_library", "usable_cache_directory"]
+__all__ = ["ZIG_FLAGS", "cache_directory", "compile_cross", "compile_shared", "compiler", "compiler_identity",
+           "install", "intact", "seal", "shared_library", "usable_cache_directory", "zig_command"]
 
 
 def cache_directory() -> Path:
@@ -139,11 +139,39 @@ def entry_key(name: str, key_parts: Iterable[bytes | str], flags: tuple[str, ...
 def compile_shared(source: Path, output: Path, flags: tuple[str, ...], what: str, include: Path | None = None,
                    libraries: tuple[str, ...] = ("-lm",)) -> None:
     """Compile one C file into a shared library for this machine with the system compiler (every native build
-    of the project goes through here: the FMUs' linux64 binaries, the compiled controller, the batch's loop)."""
+    of the project goes through here: the FMUs' linux64 binaries, the compiled controller, the batch's loop, the
+    bench's lower bound; `compile_cross` builds the other platforms' binaries)."""
     cmd = [compiler(), *flags, *(["-I", str(include)] if include else []), "-o", str(output), str(source), *libraries]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise BuildError(f"compiling {what} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+
+
+ZIG_FLAGS = ("-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fvisibility=hidden", "-ffp-contract=off")
+
+
+def zig_command() -> list[str]:
+    """How to run zig's C compiler from the `ziglang` package (the `cross` extra)."""
+    import importlib.util
+    import sys
+
+    if importlib.util.find_spec("ziglang") is None:
+        raise BuildError("cross-compiling needs zig: pip install 'spherebot-cosim[cross]' (the ziglang package)")
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
+def compile_cross(source: Path, output: Path, zig_target: str, flags: tuple[str, ...], what: str,
+                  include: Path | None = None) -> None:
+    """Compile one C file into a shared library for another platform (`zig_target`, e.g. x86_64-windows-gnu)
+    with zig's clang: the FMUs' foreign binaries."""
+    with tempfile.TemporaryDirectory(prefix="spherebot-zig-") as tmp:
+        built = Path(tmp) / output.name  # zig writes .lib/.pdb beside a DLL: keep those out of the FMU
+        cmd = [*zig_command(), "-target", zig_target, *flags, *(["-I", str(include)] if include else []), "-o",
+               str(built), str(source)]
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise BuildError(f"cross-compiling {what} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        shutil.copyfile(built, output)
 
 
 def shared_library(name: str, key_parts: Iterable[bytes | str], write_sources: Callable[[Path], Path],

@@ -24,7 +24,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmu import build_fmu
-from fmu.build import zig_command
+from fmu.cache import zig_command
 
 pytestmark = pytest.mark.slow  # builds five platforms and runs them under Wine and QEMU
 
@@ -250,7 +250,8 @@ def broken_library(root: Path, platform: str, out: Path, *defines: str, rename: 
                    wrapper_name: str = "fmi2_wrapper.c", name: str = "SphericalRobot") -> Path:
     """The FMU's own sources, built for `platform` as the FMU's binary is, with a defect put in: -D defines, or
     the FMI function `rename` defined under another name (so the library lacks that export)."""
-    from fmu.build import PLATFORMS, ZIG_FLAGS
+    from fmu.build import PLATFORMS
+    from fmu.cache import ZIG_FLAGS
 
     sources = out / "sources"
     shutil.copytree(root / "sources", sources)

@@ -361,7 +361,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         study.write_text(SWEEP_STUDY.format(draws=sweep_cases or 128))
         processes = {
             "simulate": _timed_process(simulate),
-            "simulate --compiled-controller": _timed_process(simulate + ["--compiled-controller"]),
+            "simulate --python-controller": _timed_process(simulate + ["--python-controller"]),
             "simulate --controller-fmu": _timed_process(simulate + ["--controller-fmu", str(controller_fmu)]),
             "numpy": _timed_process([sys.executable, *NUMPY_LOOP, "--out", str(Path(d) / "numpy.csv")]),
             "fmpy": _timed_process([sys.executable, *FMPY_LOOP, str(fmu_path), "--out", str(Path(d) / "fmpy.csv")]),
@@ -424,8 +424,8 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
         r = paired_ratio(process_times, a, b)
         return f"{r[0]:.3f} [{r[1]:.3f}-{r[2]:.3f}]"
 
-    rows = [("`spherebot simulate --scenario nominal --controller pid-fnn`", "simulate"),
-            ("the same with `--compiled-controller`", "simulate --compiled-controller"),
+    rows = [("`spherebot simulate --scenario nominal --controller pid-fnn` (the compiled controller step)", "simulate"),
+            ("the same with `--python-controller` (the readable reference)", "simulate --python-controller"),
             ("the same with `--controller-fmu FNNController.fmu`", "simulate --controller-fmu")]
     for label, name in rows:
         line(f"| {label} | {seconds(name)} | {ratio(name, 'numpy')} of the NumPy process, {ratio(name, 'fmpy')} of "
