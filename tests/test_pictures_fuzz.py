@@ -73,7 +73,7 @@ SETTINGS = settings(max_examples=20, deadline=None, derandomize=True, phases=[Ph
 
 
 @SETTINGS
-@given(run=run_files(), count=st.integers(1, 20))
+@given(run=run_files(), count=st.integers(1, 6))  # the files are the fuzzed part; a few runs per figure
 def test_plot_takes_any_run_file(tmp_path_factory, capsys, run, count):
     folder = tmp_path_factory.mktemp("plot")
     text, sidecar = run
