@@ -29,8 +29,8 @@ class Controller:
     e and e_dot -> tau_n from the FNN with its current parameters -> tau_c from the
     conventional law -> tau = tau_c - tau_n -> the FNN learns from tau_c over dt.
 
-    Theorem 1 asks the learning rate alpha to exceed B_tau_dot, the bound of |d tau/dt|.
-    The controller tracks the largest |tau_k - tau_{k-1}| / dt it has produced
+    Theorem 1 asks the learning rate alpha to exceed B_tau_dot, the bound of abs(d tau/dt).
+    The controller tracks the largest abs(tau_k - tau_{k-1}) / dt it has produced
     (`max_abs_tau_rate`) and whether the condition held (`theorem1_condition_held`).
     """
 

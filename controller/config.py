@@ -60,7 +60,7 @@ class ControllerConfig:
         output moves (Theorem 1 asks alpha > B_tau_dot). Not in the paper; default 100,
         chosen by the sensitivity study in the controller package's docs.
     delta : float
-        Smoothing of sgn(tau_c) as tau_c/(|tau_c| + delta) [N.m]. Paper: 0.05.
+        Smoothing of sgn(tau_c) as tau_c/(abs(tau_c) + delta) [N.m]. Paper: 0.05.
     n_error_sets, n_error_rate_sets : int
         Membership functions I on x1 = e and J on x2 = e_dot. Paper: 3 and 3.
     error_range : float
@@ -73,7 +73,7 @@ class ControllerConfig:
     sigma_floor : float
         Smallest width a membership function may shrink to [same unit as its input].
     learning_dead_zone : float
-        d [N.m]: no adaptation at all while |tau_c| < d (robust learning against measurement
+        d [N.m]: no adaptation at all while abs(tau_c) < d (robust learning against measurement
         noise, opt-in). Paper: 0, learning always.
     width_law : str
         ``printed``: the paper's sigma_i' = -(sigma_i + sigma_i^3 / s's) alpha sgn(tau_c), s's summed

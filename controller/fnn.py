@@ -70,7 +70,7 @@ SIGMA_CEILING = 1e6  # widths above this make every set cover every plausible in
 
 
 def smooth_sign(tau_c: float, delta: float) -> float:
-    """The paper's chattering-free sgn(tau_c) := tau_c / (|tau_c| + delta)."""
+    """The paper's chattering-free sgn(tau_c) := tau_c / (abs(tau_c) + delta)."""
     return tau_c / (abs(tau_c) + delta)
 
 
@@ -111,7 +111,7 @@ class FuzzyNeuralNetwork:
     sigma_floor : float
         Smallest width after an update.
     dead_zone : float, optional
-        d [N.m]: `adapt` changes nothing while |tau_c| < d. Default 0 (the paper).
+        d [N.m]: `adapt` changes nothing while abs(tau_c) < d. Default 0 (the paper).
     width_law : {"printed", "per-set"}, optional
         The width law's denominator: s's summed over the input's sets (the paper) or each
         set's own s_i^2 (what the proof of Theorem 1 needs). Euler learning only.
@@ -204,7 +204,7 @@ class FuzzyNeuralNetwork:
         sigma_Ai' = -(sigma_Ai + sigma_Ai^3 / s_A's_A) alpha sgn(tau_c)   (per-set: s_Ai^2 for s_A's_A)
         (the same for B with x2), and f_ij' = -W_ij / (W'W) alpha sgn(tau_c), with the
         W of the last `output` call. Discrete: the module docstring's step (x1_dot and x2_dot
-        unused: the sets follow the input in `output`). Nothing changes while |tau_c| < dead_zone.
+        unused: the sets follow the input in `output`). Nothing changes while abs(tau_c) < dead_zone.
         """
         if abs(tau_c) < self.dead_zone:
             return

@@ -24,7 +24,7 @@ def learning_rate_study(scenario: Scenario, fmu_path, rates=DEFAULT_LEARNING_RAT
     """Settling time, steady-state error, overshoot and RMS(tau_c)/RMS(tau_n) against alpha.
 
     One row per (alpha, controller): worst and mean 2 % settling time over the reference
-    segments (inf where a segment never settles), worst |steady-state error|, worst
+    segments (inf where a segment never settles), worst abs(steady-state error), worst
     overshoot, and the worst takeover ratio over each segment's last second.
     """
     rows = []

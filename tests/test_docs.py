@@ -1,0 +1,40 @@
+"""The documentation: every tutorial's code runs and gives what the page says, and the site builds with
+warnings as errors (the API reference from the docstrings, the gallery from a real run)."""
+
+import doctest
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("*.md"))
+
+
+def test_there_is_a_tutorial_per_use():
+    assert [p.stem for p in TUTORIALS] == ["export", "reproduce", "scenario", "study"]
+
+
+@pytest.mark.parametrize("page", TUTORIALS, ids=[p.stem for p in TUTORIALS])
+def test_the_tutorials_code_runs(page, fmu_path):
+    """The page's >>> examples, run as doctests (fmu_path: the session's FMU in its private cache, which the
+    pages' build_fmu() finds current)."""
+    failures, tried = doctest.testfile(str(page), module_relative=False, optionflags=doctest.ELLIPSIS,
+                                       verbose=False, report=True)
+    assert tried > 3 and failures == 0
+
+
+@pytest.mark.slow
+def test_the_docs_build_with_warnings_as_errors(tmp_path, fmu_path):
+    source = tmp_path / "docs"
+    shutil.copytree(ROOT / "docs", source, ignore=shutil.ignore_patterns("_build", "_gallery"))
+    done = subprocess.run([sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q", "-b", "html",
+                           str(source), str(tmp_path / "html")], capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-4000:]
+    html = tmp_path / "html"
+    assert (html / "api.html").is_file() and "run_batch" in (html / "api.html").read_text()
+    gallery = (html / "gallery.html").read_text()
+    assert gallery.count("<img") >= 7 and (html / "_images").is_dir()
+    assert any(p.name.startswith("fig05") for p in (html / "_images").iterdir())
