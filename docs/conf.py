@@ -17,7 +17,7 @@ from cosim import __version__ as release  # noqa: E402
 version = release
 extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax"]
 source_suffix = {".md": "markdown"}
-exclude_patterns = ["_build", "_gallery"]
+exclude_patterns = ["_build", "_gallery"]  # _gallery/figures.md is included by gallery.md
 myst_heading_anchors = 3
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
@@ -27,18 +27,27 @@ html_theme = "alabaster"
 html_static_path = []
 
 
+GALLERY_SECTION = "## The paper's figures, one by one"
+
+
 def _gallery(app):
     """The paper's figures from a real `reproduce` run into docs/_gallery (once per checkout: kept between
-    builds; SPHEREBOT_DOCS_GALLERY=skip leaves the gallery page's pictures out, for quick local builds)."""
+    builds), and the report's figure-by-figure comparison as _gallery/figures.md for the gallery page.
+    SPHEREBOT_DOCS_GALLERY=skip leaves the run out, for quick local builds (the page then warns)."""
     gallery = Path(app.srcdir) / "_gallery"
-    if os.environ.get("SPHEREBOT_DOCS_GALLERY") == "skip" or (gallery / "report.md").is_file():
+    if os.environ.get("SPHEREBOT_DOCS_GALLERY") == "skip":
         return
-    import io
+    if not (gallery / "report.md").is_file():
+        import io
 
-    from cosim.apps.reproduce import reproduce
-    from fmu import build_fmu
+        from cosim.apps.reproduce import reproduce
+        from fmu import build_fmu
 
-    reproduce(gallery, build_fmu(), mode="cs", stream=io.StringIO(), noise_seeds=8)
+        reproduce(gallery, build_fmu(), mode="cs", stream=io.StringIO(), noise_seeds=8)
+    report = (gallery / "report.md").read_text()
+    section = report[report.index(GALLERY_SECTION) + len(GALLERY_SECTION):]
+    section = section[:section.index("\n## ")] if "\n## " in section else section
+    (gallery / "figures.md").write_text(section.strip() + "\n")
 
 
 def setup(app):

@@ -36,5 +36,5 @@ def test_the_docs_build_with_warnings_as_errors(tmp_path, fmu_path):
     html = tmp_path / "html"
     assert (html / "api.html").is_file() and "run_batch" in (html / "api.html").read_text()
     gallery = (html / "gallery.html").read_text()
-    assert gallery.count("<img") >= 7 and (html / "_images").is_dir()
+    assert gallery.count("<img") >= 9 and "beside the paper" in gallery  # Figs. 5-13 with their comparisons
     assert any(p.name.startswith("fig05") for p in (html / "_images").iterdir())

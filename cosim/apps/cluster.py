@@ -78,7 +78,7 @@ def plain_tcp_warning(address: str) -> str | None:
     if protocol != "tcp" or _is_loopback(_host(address)):
         return None
     return (f"spherebot: warning: {address} is plain TCP on an address others may reach: anyone who reaches it can "
-            "run code on its workers; use tls:// (see the README)")
+            "run code on its workers; use tls:// (see docs/guide/cluster.md)")
 
 
 def connect(scheduler: str | None, workers: int | None, security, stream):

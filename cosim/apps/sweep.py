@@ -564,7 +564,7 @@ def _readable_case(path: Path) -> bool:
 
 def add_arguments(parser) -> None:
     """The command's options ("sweep")."""
-    parser.add_argument("study", metavar="STUDY.toml", help="the study file (see cosim/sweep.py or the README)")
+    parser.add_argument("study", metavar="STUDY.toml", help="the study file (its format: docs/guide/cluster.md)")
     parser.add_argument("--out", metavar="DIR", help="results folder (default: the study file's name without .toml)")
     parser.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a LocalCluster)")
     parser.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: all cores)")
