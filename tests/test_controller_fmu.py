@@ -151,10 +151,12 @@ def test_the_fmu_checks_its_parameters_and_interface(controller_fmu):
     fresh.instantiate(callbacks=callbacks)
     fresh.setupExperiment(startTime=0.0)
     fresh.enterInitializationMode()
-    for name, bad in (("uses_fnn", 0.5), ("k_p", 0.0), ("k_d", -1.0), ("k_p", float("nan")), ("n_error_sets", 4.0)):
+    for name, bad in (("uses_fnn", 0.5), ("k_p", 0.0), ("k_d", -1.0), ("k_p", float("nan")),
+                      ("derivative_on_measurement", 2.0), ("discrete_learning", -1.0), ("n_error_sets", 4.0)):
         with pytest.raises(FMICallException):
             fresh.setReal([driven.vr[name]], [bad])
     assert "0 or 1" in messages[0] and "> 0" in messages[1] and "the value this FMU was built for" in messages[-1]
+    assert all("0 or 1" in m for m in messages[4:6])  # the opt-in derivative and learning law are flags too
     fresh.setReal([driven.vr["n_error_sets"]], [3.0])  # its own shape: accepted
     fresh.exitInitializationMode()  # the refused values changed nothing
     assert fresh.getReal([driven.vr["uses_fnn"], driven.vr["k_p"]]) == [1.0, 1.0]
