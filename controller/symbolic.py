@@ -182,8 +182,8 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
         euler_c, euler_s = adapt_sets(centres, widths, x, x_dot)
         discrete_c, discrete_s = step_sets(centres, widths, x)
         law = s["discrete_learning"]
-        return ([select(law, d, e_) for d, e_ in zip(discrete_c, euler_c)],
-                [select(law, d, e_) for d, e_ in zip(discrete_s, euler_s)])
+        return ([select(law, discrete, euler) for discrete, euler in zip(discrete_c, euler_c)],
+                [select(law, discrete, euler) for discrete, euler in zip(discrete_s, euler_s)])
 
     new_ca, new_sa = learn_sets(centres_a, part["sigma_a"], e, e_dot)
     new_cb, new_sb = learn_sets(centres_b, part["sigma_b"], e_dot, e_ddot)
