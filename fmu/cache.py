@@ -26,7 +26,7 @@ from typing import Callable, Iterable
 from .errors import BuildError
 from .files import atomic_path, atomic_write, file_digest
 
-__all__ = ["ZIG_FLAGS", "cache_directory", "compile_cross", "compile_shared", "compiler", "compiler_identity",
+__all__ = ["ZIG_FLAGS", "cache_directory", "compile_cross", "compile_shared", "compiler", "compiler_found", "compiler_identity",
            "install", "intact", "seal", "shared_library", "usable_cache_directory", "zig_command"]
 
 
@@ -60,6 +60,15 @@ def compiler() -> str:
     if not found:
         raise BuildError("no C compiler found: install gcc (e.g. 'apt-get install gcc') or set CC")
     return found
+
+
+def compiler_found() -> bool:
+    """Whether `compiler` finds one (no process started)."""
+    try:
+        compiler()
+    except BuildError:
+        return False
+    return True
 
 
 @lru_cache(maxsize=8)

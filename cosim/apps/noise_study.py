@@ -392,14 +392,14 @@ def _cell_summary(cell) -> str:
     return describe_difference(cell["comparison"])
 
 
-def figure(study: dict, path: Path) -> None:
+def figure(study: dict, path: Path, seed_means: dict | None = None) -> None:
     """Mean ± 95 % interval of each measure (averaged over the segments per seed), PID beside PID + FNN."""
     from .style import CONTROLLER_COLOURS, pyplot, save_figure
 
     plt = pyplot()
     shown = primary_level(study)
     cells = [c for c in study["cells"] if c["snr_db"] == shown]
-    seed_means = per_seed_means(study)
+    seed_means = seed_means if seed_means is not None else per_seed_means(study)
     names = (("rise_time_ma", "rise time (moving average) [s]"), ("settling_time_ma", "settling time (moving average) [s]"),
              ("iae", "IAE [rad]"), ("rms_torque", "RMS torque [N.m]"))
     labels = [f"{c['reading']}\n{c['derivative']} d/dt\n{c['learning']}" for c in cells]
@@ -454,7 +454,7 @@ def paired_differences(means: dict, levels, reading: str, derivative: str, learn
     return out
 
 
-def snr_figure(study: dict, path: Path) -> None:
+def snr_figure(study: dict, path: Path, seed_means: dict | None = None) -> None:
     """Per reading (rows) and compared measure (columns): the paired difference PID + FNN - PID against SNR,
     one line per derivative and learning law, with its 95 % interval; below zero, PID + FNN is better."""
     from .style import pyplot, save_figure
@@ -467,7 +467,7 @@ def snr_figure(study: dict, path: Path) -> None:
                              squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     combos = [(d, law) for d in DERIVATIVES for law in LEARNING_LAWS]
-    seed_means = per_seed_means(study)
+    seed_means = seed_means if seed_means is not None else per_seed_means(study)
     for row, reading in enumerate(READINGS):
         for col, (name, label) in enumerate(measures):
             ax = axes[row][col]
@@ -501,10 +501,11 @@ def write_noise_study(study: dict, out_dir) -> dict:
     levels, noise_vs_snr.png into out_dir."""
     out = Path(out_dir)
     atomic_write(out / "noise_study.csv", table_bytes(SEGMENT_COLUMNS, study["rows"]))
-    figure(study, out / "noise_study.png")
+    seed_means = per_seed_means(study)  # both figures read it: computed once
+    figure(study, out / "noise_study.png", seed_means)
     written = {"csv": out / "noise_study.csv", "figure": out / "noise_study.png", "report": out / "noise_study.md"}
     if len(study["levels"]) > 1:
-        snr_figure(study, out / "noise_vs_snr.png")
+        snr_figure(study, out / "noise_vs_snr.png", seed_means)
         written["snr_figure"] = out / "noise_vs_snr.png"
     section = report_section(study, "noise_study.png", snr_figure="noise_vs_snr.png" if "snr_figure" in written
                              else None)

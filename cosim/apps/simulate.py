@@ -42,6 +42,7 @@ def main(args) -> int:
     from cosim.master import run
     from cosim.results import check_output_path, write_run
     from cosim.scenario import MAX_SUBSTEPS, load_scenario
+    from fmu.cache import compiler_found
 
     if args.controller not in CONTROLLER_KINDS:
         raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
@@ -75,7 +76,7 @@ def main(args) -> int:
         return _simulate_seeds(args, scenario, out)
     # the compiled step by default (the same numbers, faster) where it can be built, else the Python reference
     compiled = args.compiled_controller or not (args.python_controller or args.controller_fmu or args.log_parameters
-                                                or not _compiler_found())
+                                                or not compiler_found())
     fmu_path = resolve_fmu(args.fmu)
     stop = StopFlag().install()
     try:
@@ -101,17 +102,6 @@ def main(args) -> int:
     print(f"{out}: {len(result.rows)} rows, {scenario.name} with {args.controller} ({args.mode}), "
           f"{result.wall_time:.2f} s")
     return 0
-
-
-def _compiler_found() -> bool:
-    from fmu.cache import compiler
-    from fmu.errors import BuildError
-
-    try:
-        compiler()
-    except BuildError:
-        return False
-    return True
 
 
 MAX_SEEDS = 10_000  # runs of one `simulate --seeds`, each its own CSV; larger studies are what `sweep` is for
