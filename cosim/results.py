@@ -157,9 +157,9 @@ def _versions() -> dict[str, str]:
 
 def sidecar(result, fmu_path) -> dict:
     """What a reader needs to trust and repeat the run (the rows themselves are in the CSV)."""
-    from fmu.variables import PARAMETERS
+    from fmu.variables import DAMPING_INPUT, VARIABLES
 
-    defaults = {v.name: v.start for v in PARAMETERS}
+    defaults = {v.name: v.start for v in VARIABLES if v.kind == "parameter" or v.name == DAMPING_INPUT}
     resolved = {**defaults, **result.scenario.plant}
     return {
         "scenario": result.scenario.to_dict(),

@@ -6,13 +6,15 @@ Beside the controller's (`fmu.controller_model`); `fmu.registry` names both.
 from __future__ import annotations
 
 from .models import Model
-from .variables import BY_NAME, DERIVATIVES, INPUTS, MODEL_NAME, OUTPUT_NAMES, OUTPUTS, STATES, VARIABLES
+from .variables import (BY_NAME, DAMPING_INPUT, DERIVATIVES, INPUT_NAMES, INPUTS, MODEL_NAME, OUTPUT_NAMES, OUTPUTS,
+                        PHYSICAL_PARAMETERS, STATES, VARIABLES)
 
 __all__ = ["PLANT", "plant_functions"]
 
 
 def plant_functions() -> dict:
-    """The four Functions the C wrapper calls, all over (x, u, p) with p in PARAMETER_NAMES order.
+    """The four Functions the C wrapper calls, all over (x, u, p): u = [tau, zeta] (`INPUT_NAMES`), p the fixed
+    physical parameters in `PHYSICAL_PARAMETERS` order (RobotParameters without zeta).
 
     model_ode(x, u, p) -> dx; model_outputs(x, u, p) -> y (OUTPUT_NAMES order);
     model_jacobian(x, u, p) -> d[dx; y]/d[x; u], dense; model_validity(x, p) -> det M.
@@ -24,14 +26,18 @@ def plant_functions() -> dict:
     eom = equations()
     x = ca.SX.sym("x", len(STATES))
     u = ca.SX.sym("u", len(INPUTS))
-    p = ca.SX.sym("p", len(PARAMETER_NAMES))
-    dx = eom.ode(x, u, p)
-    R = p[PARAMETER_NAMES.index("R")]
-    outputs = {"omega": eom.output(x, u, p), "pendulum_angle": x[1] - x[0], "linear_speed": R * x[2],
-               "energy": eom.energy(x, p)}
+    p = ca.SX.sym("p", len(PHYSICAL_PARAMETERS))
+    named = {name: p[i] for i, name in enumerate(PHYSICAL_PARAMETERS)}
+    named[DAMPING_INPUT] = u[INPUT_NAMES.index(DAMPING_INPUT)]
+    tau = u[INPUT_NAMES.index("tau")]
+    p_all = ca.vertcat(*(named[name] for name in PARAMETER_NAMES))  # the derivation's parameter vector
+    R = named["R"]
+    dx = eom.ode(x, tau, p_all)
+    outputs = {"omega": eom.output(x, tau, p_all), "pendulum_angle": x[1] - x[0], "linear_speed": R * x[2],
+               "energy": eom.energy(x, p_all)}
     y = ca.vertcat(*(outputs[name] for name in OUTPUT_NAMES))
     jac = ca.densify(ca.jacobian(ca.vertcat(dx, y), ca.vertcat(x, u)))
-    det_m = ca.det(eom.M(x[:2], p))
+    det_m = ca.det(eom.M(x[:2], p_all))
     return {
         "model_ode": ca.Function("model_ode", [x, u, p], [dx], ["x", "u", "p"], ["dx"]),
         "model_outputs": ca.Function("model_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"]),

@@ -13,10 +13,17 @@ from plant_model import PARAMETER_NAMES, RobotParameters
 from plant_model.state import STATE_NAMES
 
 __all__ = ["Variable", "VARIABLES", "BY_NAME", "STATES", "DERIVATIVES", "INPUTS", "PARAMETERS", "OUTPUTS", "INDEPENDENT",
-           "OUTPUT_NAMES", "MODEL_NAME", "DEFAULT_SOLVER_STEP"]
+           "OUTPUT_NAMES", "MODEL_NAME", "DEFAULT_SOLVER_STEP", "DAMPING_INPUT", "PHYSICAL_PARAMETERS",
+           "INPUT_NAMES"]
 
 MODEL_NAME = "SphericalRobot"
 DEFAULT_SOLVER_STEP = 1e-3  # Co-Simulation's internal RK4 step [s]: the paper's sampling period
+# The damping zeta is the plant's second input (u = [tau, zeta]), not a parameter: the paper changes it during a
+# run (Case 2), and a system of FMUs (SSP, OSP) drives such a signal through a connection, which only an input
+# takes. The rest of RobotParameters are the FMU's fixed parameters, in this order in the C array p.
+DAMPING_INPUT = "zeta"
+PHYSICAL_PARAMETERS = tuple(name for name in PARAMETER_NAMES if name != DAMPING_INPUT)
+INPUT_NAMES = ("tau", DAMPING_INPUT)
 
 # kind: the C storage a variable lives in (state x, derivative dx, input u, parameter p, output y, the time).
 KINDS = ("state", "derivative", "input", "parameter", "output", "independent")
@@ -76,12 +83,18 @@ def _build_table() -> tuple[Variable, ...]:
             derivative_of=name)
     add(name="tau", kind="input", index=0, causality="input", variability="continuous", initial=None, start=0.0,
         unit="N.m", description="torque between shell and pendulum, acting on both coordinates")
-    for i, name in enumerate(PARAMETER_NAMES):
-        add(name=name, kind="parameter", index=i, causality="parameter",
-            variability="tunable" if name == "zeta" else "fixed", initial="exact", start=getattr(defaults, name),
+    for name in PARAMETER_NAMES:
+        if name == DAMPING_INPUT:  # an input, so that an SSP or OSP system can drive it from a signal source
+            add(name=name, kind="input", index=1, causality="input", variability="continuous", initial=None,
+                start=getattr(defaults, name), unit=RobotParameters.unit(name),
+                description=RobotParameters.description(name) + " (an input: it may change at any communication "
+                            "point; Model Exchange: at an event)", minimum=RobotParameters.minimum(name))
+            continue
+        add(name=name, kind="parameter", index=PHYSICAL_PARAMETERS.index(name), causality="parameter",
+            variability="fixed", initial="exact", start=getattr(defaults, name),
             unit=RobotParameters.unit(name), description=RobotParameters.description(name),
             minimum=RobotParameters.minimum(name))
-    add(name="solver_step", kind="parameter", index=len(PARAMETER_NAMES), causality="parameter", variability="fixed",
+    add(name="solver_step", kind="parameter", index=len(PHYSICAL_PARAMETERS), causality="parameter", variability="fixed",
         initial="exact", start=DEFAULT_SOLVER_STEP, unit="s",
         description="Co-Simulation only: largest internal RK4 step; each doStep takes ceil(h/solver_step) equal steps",
         minimum="positive")
@@ -92,7 +105,7 @@ def _build_table() -> tuple[Variable, ...]:
     # Appended, so that every earlier value reference stays what it was.
     add(name="time", kind="independent", index=0, causality="independent", variability="continuous", initial=None,
         start=None, unit="s", description="simulation time (read only)")
-    add(name="solver_tolerance", kind="parameter", index=len(PARAMETER_NAMES) + 1, causality="parameter",
+    add(name="solver_tolerance", kind="parameter", index=len(PHYSICAL_PARAMETERS) + 1, causality="parameter",
         variability="fixed", initial="exact", start=0.0, unit="1",
         description="Co-Simulation only: 0 for fixed-step RK4 at solver_step; > 0 for error-controlled "
                     "Dormand-Prince 5(4) with this relative and absolute tolerance, first trial step solver_step",

@@ -49,7 +49,8 @@ def test_model_description_equals_the_variable_table(fmu_path):
         assert sv.description == row.description
         if row.start is not None:
             assert float(sv.start) == row.start
-    assert BY_NAME["zeta"].variability == "tunable"
+    assert (BY_NAME["zeta"].causality, BY_NAME["zeta"].kind) == ("input", "input")  # the damping: driven in systems
+    assert not [v.name for v in VARIABLES if v.variability == "tunable"]
     assert {u.name for u in md.unitDefinitions} == {v.unit for v in VARIABLES}
     assert [d.variable.name for d in md.derivatives] == [f"der({s})" for s in STATES]
     assert [o.variable.name for o in md.outputs][:1] == ["omega"]
@@ -237,13 +238,15 @@ def test_parameters_after_initialization(me, cs):
     me.initialize()
     expect_status(me, ERROR, me.fmu.setReal, [me.vr["R"]], [0.3], match="'R' (vr 11) cannot be set")
     expect_status(me, ERROR, me.fmu.setReal, [me.vr["theta"]], [0.3], match="'theta' (vr 0) cannot be set")
-    me.fmu.setReal([me.vr["zeta"]], [0.5])  # tunable, in event mode
+    me.fmu.setReal([me.vr["zeta"]], [0.5])  # the damping is an input: in event mode
     me.fmu.enterContinuousTimeMode()
-    expect_status(me, ERROR, me.fmu.setReal, [me.vr["zeta"]], [0.8], match="'zeta' (vr 16) cannot be set")
-    me.fmu.setReal([me.vr["tau"]], [0.1])  # inputs: any time
+    me.fmu.setReal([me.vr["tau"], me.vr["zeta"]], [0.1, 0.8])  # inputs: any time
+    expect_status(me, ERROR, me.fmu.setReal, [me.vr["zeta"]], [-0.1], match="'zeta': -0.1 is out of range; allowed: >= 0")
+    assert me.fmu.getReal([me.vr["zeta"]]) == [0.8]
     cs.initialize()
-    cs.fmu.setReal([cs.vr["zeta"]], [0.8])  # tunable, between steps
+    cs.fmu.setReal([cs.vr["zeta"]], [0.8])  # between steps
     assert cs.fmu.getReal([cs.vr["zeta"]]) == [0.8]
+    expect_status(cs, ERROR, cs.fmu.setReal, [cs.vr["g"]], [9.8], match="'g' (vr 13) cannot be set")
 
 
 def test_non_physical_values_are_rejected(me):

@@ -193,7 +193,7 @@ def test_native_output_is_the_fmpy_result(unpacked, native_output):
     root, _, version, name = unpacked
     if name != "SphericalRobot":
         pytest.skip("the plant's check; the controller's is test_the_controller_importer_prints_the_python_controller")
-    assert len(native_output.splitlines()) == 107
+    assert len(native_output.splitlines()) == 113  # six Jacobian columns per ME point: the states, tau, zeta
     # before the damping change at 1.5 s, a plain FMPy run with the same torques gives the same omega
     line = [line for line in native_output.splitlines() if line.startswith("cs step 1500 outputs")][0]
     omega = float(line.split()[4])

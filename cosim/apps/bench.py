@@ -183,6 +183,7 @@ def _closed_loop_function(h: float):
     from controller.symbolic import initial_state, settings_vector, state_size, step_function
     from cosim.scenario import load_scenario
     from fmu.plant import plant_functions
+    from fmu.variables import DAMPING_INPUT, PHYSICAL_PARAMETERS
     from plant_model import RobotParameters
 
     scenario = load_scenario("nominal")
@@ -190,16 +191,19 @@ def _closed_loop_function(h: float):
     step = step_function(config.n_error_sets, config.n_error_rate_sets)
     ode = plant_functions()["model_ode"]
     p_controller = ca.DM(settings_vector(config))
-    p_plant = ca.DM(RobotParameters(**scenario.plant).as_vector())
+    plant = RobotParameters(**scenario.plant)
+    p_plant = ca.DM([getattr(plant, name) for name in PHYSICAL_PARAMETERS])
+    zeta = getattr(plant, DAMPING_INPUT)
     n_z = state_size(config.n_error_sets, config.n_error_rate_sets)
     z = ca.SX.sym("z", 4 + n_z)
     reference = ca.SX.sym("reference")
     x, memory = z[:4], z[4:]
     z_next, tau = step(memory, reference, x[2], h, p_controller)[:2]  # the SX Function inlined
-    k1 = ode(x, tau, p_plant)
-    k2 = ode(x + 0.5 * h * k1, tau, p_plant)
-    k3 = ode(x + 0.5 * h * k2, tau, p_plant)
-    k4 = ode(x + h * k3, tau, p_plant)
+    u = ca.vertcat(tau, zeta)
+    k1 = ode(x, u, p_plant)
+    k2 = ode(x + 0.5 * h * k1, u, p_plant)
+    k3 = ode(x + 0.5 * h * k2, u, p_plant)
+    k4 = ode(x + h * k3, u, p_plant)
     x_next = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return ca.Function("closed_loop", [z, reference], [ca.vertcat(x_next, z_next)]), [0.0] * 4 + initial_state(config)
 

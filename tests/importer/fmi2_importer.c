@@ -83,7 +83,8 @@ int main(int argc, char **argv) {
     refs_of_kind(KIND_OUTPUT, outputs);
     memcpy(known, states, sizeof states);
     known[NX] = (fmi2ValueReference)find("tau");
-    const fmi2ValueReference tau = known[NX], zeta = (fmi2ValueReference)find("zeta");
+    known[NX + 1] = (fmi2ValueReference)find("zeta"); /* the damping: the plant's second input */
+    const fmi2ValueReference tau = known[NX], zeta = known[NX + 1];
 
     /* Model Exchange: the right-hand side and outputs at fixed states and torques. */
     fmi2Component me = fmi2Instantiate("me", fmi2ModelExchange, guid, "", &callbacks, fmi2False, fmi2False);

@@ -67,7 +67,8 @@ int main(int argc, char **argv) {
     refs_of_kind(KIND_OUTPUT, outputs);
     memcpy(known, states, sizeof states);
     known[NX] = (fmi3ValueReference)find("tau");
-    const fmi3ValueReference tau = known[NX], zeta = (fmi3ValueReference)find("zeta");
+    known[NX + 1] = (fmi3ValueReference)find("zeta"); /* the damping: the plant's second input */
+    const fmi3ValueReference tau = known[NX], zeta = known[NX + 1];
 
     /* Model Exchange: the right-hand side and outputs at fixed states and torques. */
     fmi3Instance me = fmi3InstantiateModelExchange("me", token, NULL, fmi3False, fmi3False, NULL, logger);
