@@ -161,8 +161,14 @@ def test_a_killed_worker_loses_no_case(study_dir, fmu_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list((out / "cases").glob("*.json"))) < 4:
         time.sleep(0.1)
+    def command_line(process):  # a short-lived child (a compiler, a probe) may be gone by the time it is read
+        try:
+            return " ".join(process.cmdline())
+        except psutil.NoSuchProcess:
+            return ""
+
     workers = [p for p in psutil.Process(proc.pid).children(recursive=True)
-               if "multiprocessing" in " ".join(p.cmdline()) and "resource_tracker" not in " ".join(p.cmdline())]
+               if "multiprocessing" in command_line(p) and "resource_tracker" not in command_line(p)]
     assert workers, "no worker process found"
     workers[0].kill()  # SIGKILL: no chance to clean up
     _, err = proc.communicate(timeout=300)
