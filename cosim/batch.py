@@ -197,7 +197,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             for i, value in damping.get(k, ()):
                 if active[i]:
                     zeta[i] = value
-                    plants[i].set_tunable("zeta", value)
+                    plants[i].set_at_event("zeta", value)
             k_end = min(n_steps + 1, (k // report_every + 1) * report_every,
                         min((e for e in damping if e > k), default=n_steps + 1))
             if closed_loop(ctypes.byref(batch), k, k_end) != 0:

@@ -253,7 +253,7 @@ def _run(scenario, kind, fmu_path, mode, controller, config, started, *, substep
                 if next_event <= t + _EVENT_TOLERANCE:  # damping changes due now
                     while damping and damping[0][0] <= t + _EVENT_TOLERANCE:
                         zeta = damping.pop(0)[1]
-                        plant.set_tunable("zeta", zeta)
+                        plant.set_at_event("zeta", zeta)
                     next_event = damping[0][0] if damping else math.inf
                 measured = omega + noise[k] if noise else omega
                 omega_d = reference_at[k]
@@ -291,7 +291,7 @@ def _run(scenario, kind, fmu_path, mode, controller, config, started, *, substep
                         if t_event > t_now + _EVENT_TOLERANCE:
                             plant.advance(t_event - t_now)
                             t_now = t_event
-                        plant.set_tunable("zeta", zeta)
+                        plant.set_at_event("zeta", zeta)
                     next_event = damping[0][0] if damping else math.inf
                     plant.advance(t_next - t_now)
                     x = plant.states()

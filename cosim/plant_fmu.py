@@ -169,8 +169,9 @@ class PlantFMU(FMUInstance):
         self._one[0] = tau
         self._check("fmi2SetReal", self._f["fmi2SetReal"](self._c, self._vr_tau, 1, self._one))
 
-    def set_tunable(self, name: str, value: float) -> None:
-        """Change a tunable parameter now: ME through event mode, CS between steps."""
+    def set_at_event(self, name: str, value: float) -> None:
+        """Change an input at an event now (the damping zeta): ME through event mode, so that the integrator
+        restarts at the discontinuity; CS between steps."""
         if self.mode == "me":
             self._fmpy("fmi2EnterEventMode", self.fmu.enterEventMode)
             self._fmpy("fmi2SetReal", self.fmu.setReal, [self.vr[name]], [value])
