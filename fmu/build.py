@@ -133,11 +133,18 @@ def _inputs(flags: tuple[str, ...], standard: Standard, model: Model) -> _Inputs
 
 
 
+def _model_digest(model: Model) -> bytes:
+    """The model's table, sizes and defines: what a model made from data (a signal source's step tables) changes
+    without changing a source file."""
+    text = repr((model.variables, model.n_states, model.discrete, sorted(model.defines().items())))
+    return hashlib.sha256(text.encode()).digest()
+
+
 def _content_key(flags: tuple[str, ...], standard: Standard, model: Model) -> str:
     """SHA-256 over the model's name, the sources' contents, the FMI headers, CasADi's version, the compiler
     and the flags."""
     inputs = _inputs(flags, standard, model)
-    h = hashlib.sha256(model.name.encode() + b"\0")
+    h = hashlib.sha256(model.name.encode() + b"\0" + _model_digest(model))
     for name, data in inputs.python_sources + inputs.headers:
         h.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
     h.update(hashlib.sha256(inputs.wrapper).digest())
@@ -148,7 +155,7 @@ def _content_key(flags: tuple[str, ...], standard: Standard, model: Model) -> st
 
 def _fingerprint(flags: tuple[str, ...], standard: Standard, model: Model) -> str:
     """Cheap: every input file's path, size and modification time, the compiler's, CasADi's version, the flags."""
-    h = hashlib.sha256(model.name.encode() + b"\0")
+    h = hashlib.sha256(model.name.encode() + b"\0" + _model_digest(model))
     compiler = os.path.realpath(_compiler())
     for path in [*_input_paths(standard, model), Path(compiler)]:
         st = path.stat()

@@ -82,6 +82,7 @@ def generate_config_header(guid: str, model) -> str:
         f'#define INSTANTIATION_TOKEN "{guid}"',
         f"#define NX {model.n_states}",
         f"#define NU {len(model.of('input'))}",
+        "#define NU_STORAGE (NU > 0 ? NU : 1)",
         f"#define NP {len(model.of('parameter'))}",
         f"#define NY {len(model.of('output'))}",
         f"#define N_VARIABLES {len(variables)}",
@@ -99,7 +100,8 @@ def generate_config_header(guid: str, model) -> str:
         "static const int VAR_MINIMUM[N_VARIABLES] = {" + ", ".join(_MINIMUM_CODE[v.minimum] for v in variables) + "};",
         "static const char *const VAR_NAME[N_VARIABLES] = {" + ", ".join(f'"{v.name}"' for v in variables) + "};",
         "static const double START_X[NX] = {" + ", ".join(_c_double(v) for v in start_x) + "};",
-        "static const double START_U[NU] = {" + ", ".join(_c_double(v.start) for v in model.of("input")) + "};",
+        "static const double START_U[NU_STORAGE] = {"
+        + (", ".join(_c_double(v.start) for v in model.of("input")) or "0.0") + "};",
         "static const double START_P[NP] = {" + ", ".join(_c_double(v.start) for v in model.of("parameter")) + "};",
         "",
         "#endif",

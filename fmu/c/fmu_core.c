@@ -63,7 +63,7 @@ typedef struct {
     int32_t machine_state;
     double time;
     double x[NX];
-    double u[NU];
+    double u[NU_STORAGE]; /* NU, at least 1: a model without inputs (a signal source) keeps standard C */
     double p[NP];
 } Snapshot;
 
