@@ -8,6 +8,26 @@ import subprocess
 
 import pytest
 
+# A scenario that uses every part of a system export: a changed plant parameter, an initial state, the
+# controller's settings with a 2 x 3 network, reference steps and a damping change, at a 2 ms step.
+SYSTEM_SCENARIO = """
+[simulation]
+stop_time = 6.0
+step = 0.002
+[reference]
+steps = [[0.0, 0.5], [2.0, -1.0], [4.0, 1.5]]
+[damping]
+steps = [[3.0, 0.4]]
+[plant]
+m_p = 1.5
+zeta = 0.1
+[initial]
+theta_dot = 0.3
+[controller]
+learning_rate = 50.0
+n_error_sets = 2
+"""
+
 # Closed loops whose reference and measured omega feed the controller's other implementations (the symbolic
 # step, its C, the controller FMU): every kind, noise, damping steps, the opt-in laws, another network shape.
 CONTROLLER_CASES = [
@@ -45,3 +65,24 @@ def sanitizer_runtime() -> str:
     if not path or not os.path.isabs(path) or not os.path.exists(path):
         pytest.fail(f"the compiler '{cc}' has no AddressSanitizer runtime (libasan.so): install gcc's libasan")
     return path
+
+
+def initialized_slave(path, instance_name: str, values: dict, keep: list):
+    """A Co-Simulation FMU through FMPy's FMU2Slave, initialized with `values` (name -> value) set in
+    initialization mode; returns (fmu, value references by name). `keep` holds the logger callbacks alive."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from cosim.fmu_host import logging_callbacks
+
+    md = read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=instance_name)
+    keep.append(logging_callbacks([]))
+    fmu.instantiate(callbacks=keep[-1])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.setReal([vr[k] for k in values], [float(v) for v in values.values()])
+    fmu.exitInitializationMode()
+    return fmu, vr

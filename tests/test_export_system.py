@@ -10,6 +10,8 @@ from cosim.apps.export_system import SCENARIO_FILE, SYSTEM_FILE, run_in_libcosim
 from cosim.cli import main
 from cosim.master import run
 from cosim.scenario import load_scenario
+from helpers import SYSTEM_SCENARIO as CUSTOM
+from helpers import initialized_slave
 
 
 @pytest.mark.parametrize("scenario, kind", [("nominal", "pid-fnn"), ("damping-steps", "pid-fnn"),
@@ -50,23 +52,6 @@ def test_the_export_names_its_parts(fmu_path, tmp_path, capsys):
     assert "not FNNController" in capsys.readouterr().err and not refused.exists()
 
 
-CUSTOM = """
-[simulation]
-stop_time = 6.0
-step = 0.002
-[reference]
-steps = [[0.0, 0.5], [2.0, -1.0], [4.0, 1.5]]
-[damping]
-steps = [[3.0, 0.4]]
-[plant]
-m_p = 1.5
-zeta = 0.1
-[initial]
-theta_dot = 0.3
-[controller]
-learning_rate = 50.0
-n_error_sets = 2
-"""
 
 
 def test_libcosim_is_a_jacobi_master_on_a_nanosecond_clock(fmu_path, tmp_path):
@@ -75,10 +60,6 @@ def test_libcosim_is_a_jacobi_master_on_a_nanosecond_clock(fmu_path, tmp_path):
     then). Both FMUs driven that way by hand give libcosim's omega bit for bit, so every initial value and
     event of the export is right. Our master's h is constant: a loop whose learning amplifies those ulps
     drifts apart (here by about 3e-6 rad/s in 6 s), the paper's runs stay within 1e-11."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    from cosim.fmu_host import logging_callbacks
     from fmu.controller_model import parameter_values
 
     (tmp_path / "custom.toml").write_text(CUSTOM)
@@ -90,17 +71,7 @@ def test_libcosim_is_a_jacobi_master_on_a_nanosecond_clock(fmu_path, tmp_path):
     kept = []
 
     def opened(path, values):
-        md = read_model_description(str(path))
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=path.stem)
-        kept.append(logging_callbacks([]))
-        fmu.instantiate(callbacks=kept[-1])
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        fmu.setReal([vr[k] for k in values], list(values.values()))
-        fmu.exitInitializationMode()
-        return fmu, vr
+        return initialized_slave(path, path.stem, values, kept)
 
     plant, pv = opened(out / "SphericalRobot.fmu", {**s.plant, **s.initial, "zeta": s.initial_zeta()})
     controller, cv = opened(out / "FNNController_2x3.fmu",

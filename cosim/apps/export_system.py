@@ -21,15 +21,15 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from ..errors import ConfigurationError, UsageError
+from ..errors import UsageError
 from ..results import check_output_folder, write_files
+from .systems import CONTROLLER, PLANT, check_exportable, fmu_names
 
 __all__ = ["export_system", "SYSTEM_FILE", "SCENARIO_FILE"]
 
 SYSTEM_FILE = "OspSystemStructure.xml"
 SCENARIO_FILE = "scenario.json"
 _NAMESPACE = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
-PLANT, CONTROLLER = "plant", "controller"  # the simulators' names
 
 
 def _initial(parent, values: dict) -> None:
@@ -78,19 +78,9 @@ def scenario_events(scenario) -> dict:
 def export_system(scenario, kind: str, out_dir, plant_fmu, controller_fmu) -> Path:
     """Write the system folder (see the module's docstring); return its path. All or nothing: the files are
     written beside and moved into place at the end."""
-    if scenario.snr_db is not None:
-        raise ConfigurationError(f"{scenario.source}: [noise]: a system export carries no noise source; allowed: "
-                                 "a scenario without [noise]")
-    grid = [t / scenario.step for t, _ in [*scenario.reference, *scenario.damping] if t > 0.0]
-    off_grid = [g * scenario.step for g in grid if abs(g - round(g)) > 1e-9]
-    if off_grid:
-        raise ConfigurationError(f"{scenario.source}: an event at t = {off_grid[0]:g} s falls between steps; libcosim "
-                                 "applies events at step starts; allowed: events on the step grid")
+    check_exportable(scenario, "libcosim")
     out = check_output_folder(out_dir)
-    plant_name, controller_name = Path(plant_fmu).name, Path(controller_fmu).name
-    if plant_name == controller_name:  # two inputs of one name (model.fmu, say): each keeps its own file
-        stem, suffix = Path(plant_name).stem, Path(plant_name).suffix
-        plant_name, controller_name = f"{stem}_plant{suffix}", f"{stem}_controller{suffix}"
+    plant_name, controller_name = fmu_names(plant_fmu, controller_fmu)
     files = {plant_name: Path(plant_fmu).read_bytes(), controller_name: Path(controller_fmu).read_bytes(),
              SYSTEM_FILE: system_structure(scenario, kind, plant_name, controller_name),
              SCENARIO_FILE: (json.dumps(scenario_events(scenario), indent=2) + "\n").encode()}
@@ -126,18 +116,27 @@ def run_in_libcosim(system_dir, step: float, stop_time: float):
     return times, omega
 
 
+FORMATS = ("osp", "ssp")
+
+
 def add_arguments(parser) -> None:
     """The command's options ("export-system")."""
     parser.add_argument("--scenario", required=True, metavar="NAME|FILE", help="a scenario without [noise]")
     parser.add_argument("--controller", required=True, metavar="KIND", help="pd, pd-fnn, pid or pid-fnn")
-    parser.add_argument("--out", required=True, metavar="DIR", help="the folder to write (created if needed)")
+    parser.add_argument("--format", default="osp", metavar="FORMAT",
+                        help="osp (default): a folder for libcosim (OspSystemStructure.xml, a libcosim scenario); "
+                             "ssp: one SSP 1.0 archive (NAME.ssp) for any SSP engine (ecos, libcosim, FMPy), the "
+                             "reference steps and damping changes in a signal-source FMU")
+    parser.add_argument("--out", required=True, metavar="DIR|FILE.ssp",
+                        help="osp: the folder to write (created if needed); ssp: the archive to write")
     parser.add_argument("--fmu", metavar="PATH", help="the plant FMU (default: the built-in)")
     parser.add_argument("--controller-fmu", metavar="PATH", help="the controller FMU (default: the built-in)")
 
 
 def main(args) -> int:
+    import shutil
+
     from controller import CONTROLLER_KINDS
-    from cosim.apps.export_system import SCENARIO_FILE, SYSTEM_FILE, export_system
     from cosim.controller_fmu import check_controller_description
     from cosim.fmu_host import check_fmu
     from cosim.plant_fmu import check_model_description
@@ -147,16 +146,32 @@ def main(args) -> int:
 
     if args.controller not in CONTROLLER_KINDS:
         raise UsageError(f"--controller: '{args.controller}' is unknown; allowed: {', '.join(CONTROLLER_KINDS)}")
+    if args.format not in FORMATS:
+        raise UsageError(f"--format: '{args.format}' is unknown; allowed: {', '.join(FORMATS)}")
     scenario = load_scenario(args.scenario)
     config = scenario.controller_config(args.controller)
+    check_exportable(scenario, "libcosim" if args.format == "osp" else "an SSP engine")  # before any build
+    if args.format == "ssp":  # the archive's path, checked before any build
+        from .ssp_system import check_archive_path
+
+        check_archive_path(args.out, (args.fmu, args.controller_fmu))
     plant = args.fmu or build_fmu()
     controller = args.controller_fmu or build_fmu(model=controller_model(config.n_error_sets,
                                                                          config.n_error_rate_sets))
-    import shutil
-
     for path, check in ((plant, lambda md, p: check_model_description(md, p, "cs")),
                         (controller, lambda md, p: check_controller_description(md, p, config))):
         shutil.rmtree(check_fmu(path, check)[1], ignore_errors=True)
+    if args.format == "ssp":
+        from fmu.signal_source import signal_source_model
+
+        from .ssp_system import ENGINES, export_ssp, parameter_set_name, scenario_signals
+
+        signals = build_fmu(model=signal_source_model(scenario_signals(scenario)))
+        out = export_ssp(scenario, args.controller, args.out, plant, controller, signals)
+        print(f"{out}: SystemStructure.ssd, the plant, controller and signal-source FMUs, parameter set "
+              f"'{parameter_set_name(scenario, args.controller)}'; SSP engines couple with a one-step delay "
+              f"({', '.join(ENGINES)}: Jacobi): compare with 'spherebot simulate --coupling delayed'")
+        return 0
     out = export_system(scenario, args.controller, args.out, plant, controller)
     print(f"{out}: {SYSTEM_FILE}, {SCENARIO_FILE} (reference and damping events), the two FMUs; run it with "
           "libcosim (e.g. cosim run), which couples with a one-step delay: compare with "
