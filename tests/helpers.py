@@ -86,3 +86,11 @@ def initialized_slave(path, instance_name: str, values: dict, keep: list):
     fmu.setReal([vr[k] for k in values], [float(v) for v in values.values()])
     fmu.exitInitializationMode()
     return fmu, vr
+
+
+def case_files(folder) -> list:
+    """The case files a sweep has finished in `folder`: not the staged `.<id>.json.*.partial.json` beside them,
+    which a glob for *.json also finds while a chunk writes."""
+    from pathlib import Path
+
+    return sorted(p for p in Path(folder).glob("*.json") if not p.name.startswith("."))

@@ -10,8 +10,8 @@ from cosim.apps.export_system import SCENARIO_FILE, SYSTEM_FILE, run_in_libcosim
 from cosim.cli import main
 from cosim.master import run
 from cosim.scenario import load_scenario
-from helpers import SYSTEM_SCENARIO as CUSTOM
-from helpers import initialized_slave
+from tests.helpers import SYSTEM_SCENARIO as CUSTOM
+from tests.helpers import initialized_slave
 
 
 @pytest.mark.parametrize("scenario, kind", [("nominal", "pid-fnn"), ("damping-steps", "pid-fnn"),

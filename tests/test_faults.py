@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
+from tests.helpers import case_files
 
 ROOT = Path(__file__).resolve().parent.parent
 LONG = """
@@ -208,7 +209,7 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
     args = {"sweep": ["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--workers", "2", "--chunk", "2"],
             "study noise": ["study", "noise", "--seeds", "32", "--workers", "2", "--out", str(out)],
             "reproduce": ["reproduce", "--out", str(out), "--noise-study"]}[command]  # a minute: still running
-    busy = {"sweep": lambda: len(list((out / "cases").glob("*.json"))) >= 1,  # the workers are up and busy
+    busy = {"sweep": lambda: len(case_files(out / "cases")) >= 1,  # the workers are up and busy
             "study noise": lambda: False, "reproduce": lambda: (out / "nominal_pd.json").exists()}[command]
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *args, "--fmu", str(fmu_path)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)

@@ -13,8 +13,8 @@ from cosim.apps.ssp_system import SSD_FILE, run_in_ecos, run_in_fmpy, run_in_lib
 from cosim.cli import main
 from cosim.master import run
 from cosim.scenario import load_scenario
-from helpers import SYSTEM_SCENARIO as CUSTOM
-from helpers import initialized_slave
+from tests.helpers import SYSTEM_SCENARIO as CUSTOM
+from tests.helpers import initialized_slave
 
 
 def _ecos_available():

@@ -13,7 +13,7 @@ import pytest
 from cosim.cli import main
 from cosim.errors import ConfigurationError
 from cosim.apps.sweep import load_study
-from tests.helpers import short_scenario
+from tests.helpers import case_files, short_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = """
@@ -114,13 +114,13 @@ def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
                             stderr=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list((out / "cases").glob("*.json"))) < 2:
+    while time.monotonic() < deadline and len(case_files(out / "cases")) < 2:
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "resume" in err and "Traceback" not in err
-    done = list((out / "cases").glob("*.json"))
+    done = case_files(out / "cases")
     assert 2 <= len(done) < 40
     for path in done:
         json.loads(path.read_text())  # every case file is whole
@@ -159,7 +159,7 @@ def test_a_killed_worker_loses_no_case(study_dir, fmu_path):
                              str(out), "--workers", "2", "--chunk", "2", "--fmu", str(fmu_path)], cwd=ROOT,
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list((out / "cases").glob("*.json"))) < 4:
+    while time.monotonic() < deadline and len(case_files(out / "cases")) < 4:
         time.sleep(0.1)
     def command_line(process):  # a short-lived child (a compiler, a probe) may be gone by the time it is read
         try:
