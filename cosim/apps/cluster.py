@@ -163,12 +163,15 @@ def results(futures):
 @contextlib.contextmanager
 def quiet_dask_logs():
     """Dask's own log lines (reconnect attempts and their tracebacks) off the terminal while a sweep runs: what
-    goes wrong is said in one line by the sweep, and each case's error is in its row."""
+    goes wrong is said in one line by the sweep, and each case's error is in its row. Tornado's too, the event
+    loop Dask's client runs on: a Ctrl-C inside the client's `sync` makes Dask schedule a cancel callback that
+    can fail (NameError: free variable 'future', distributed 2026.11) and tornado logs that traceback."""
     import logging
 
     import distributed  # noqa: F401  (its import configures its loggers, some with levels of their own)
 
-    names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
+    names = ["distributed", "tornado"] + [n for n in logging.root.manager.loggerDict
+                                          if n.startswith(("distributed.", "tornado."))]
     saved = {name: logging.getLogger(name).level for name in names}
     for name in names:
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
