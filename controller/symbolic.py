@@ -7,7 +7,10 @@ is: `step_function(n_a, n_b)` returns a CasADi Function
 
 with z the controller's whole memory (`state_layout`) and p its numeric settings (`SETTING_NAMES`,
 `settings_vector`), so one generated function serves every kind and every setting of one network
-shape. Every operation is the scalar code's, in its order (sums left to right from 0.0, branches
+shape. Given `flags` (the choices of one configuration, `flags_of`), the choices are fixed instead:
+each branch not taken is left out, not computed and discarded, so a compiled step for one kind and
+law does only that kind's work (a PD step no FNN, the Euler laws not the discrete one); p keeps its
+layout and the flags' entries are ignored. Every operation is the scalar code's, in its order (sums left to right from 0.0, branches
 as exact selections), so the numbers equal the readable Python controller's; `initial_state`
 gives the z a fresh `Controller` starts from. Not covered: inputs so far from every centre that
 the squared distances overflow (the scalar code's log-space branch): such runs diverged long before.
@@ -18,13 +21,15 @@ from __future__ import annotations
 from .config import ControllerConfig
 from .fnn import SIGMA_CEILING, FuzzyNeuralNetwork
 
-__all__ = ["SETTING_NAMES", "initial_state", "settings_vector", "state_layout", "state_size", "step_function"]
+__all__ = ["SETTING_NAMES", "FLAG_NAMES", "flags_of", "initial_state", "settings_vector", "state_layout", "state_size",
+           "step_function"]
 
 # The numeric settings, in the order of p; then the choices as 0/1 flags: the width law, the kind, the
 # derivative's input and the learning law's discretization.
 SETTING_NAMES = ("k_p", "k_d", "pi_proportional", "pi_integral", "learning_rate", "delta", "derivative_time_constant",
                  "sigma_floor", "learning_dead_zone", "per_set_widths", "uses_fnn", "uses_integral",
                  "derivative_on_measurement", "discrete_learning")
+FLAG_NAMES = SETTING_NAMES[SETTING_NAMES.index("per_set_widths"):]
 # derivative_input_previous: the last input of the e_dot derivative (e, or -measurement with derivative_on = measurement)
 # error_previous: e at the FNN's last step, which the discrete law's e sets follow (e_dot_previous serves e_dot's)
 _MEMORY = ("integral", "derivative_input_previous", "e_dot", "have_e", "e_dot_previous", "e_ddot", "have_e_dot",
@@ -56,6 +61,12 @@ def settings_vector(config: ControllerConfig) -> list[float]:
     return [float(values[name]) for name in SETTING_NAMES]
 
 
+def flags_of(config: ControllerConfig) -> tuple[bool, ...]:
+    """The configuration's choices, in `FLAG_NAMES` order: what `step_function(flags=...)` fixes."""
+    values = settings_vector(config)
+    return tuple(bool(values[SETTING_NAMES.index(name)]) for name in FLAG_NAMES)
+
+
 def initial_state(config: ControllerConfig) -> list[float]:
     """z of a fresh controller: the FNN's initial parameters, f = 0, no samples seen."""
     fnn = FuzzyNeuralNetwork.from_config(config)
@@ -66,8 +77,9 @@ def initial_state(config: ControllerConfig) -> list[float]:
     return z
 
 
-def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
-    """The CasADi Function of one sampling period (see the module's docstring)."""
+def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step", flags: tuple[bool, ...] | None = None):
+    """The CasADi Function of one sampling period (see the module's docstring); with `flags` (`flags_of`), the
+    choices fixed and the branches not taken left out."""
     import casadi as ca
 
     layout = state_layout(n_a, n_b)
@@ -75,11 +87,20 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
     reference, measurement, dt = ca.SX.sym("reference"), ca.SX.sym("measurement"), ca.SX.sym("dt")
     p = ca.SX.sym("p", len(SETTING_NAMES))
     s = {n: p[k] for k, n in enumerate(SETTING_NAMES)}
+    if flags is not None:
+        s.update(zip(FLAG_NAMES, (bool(f) for f in flags)))
     part = {n: [z[k] for k in range(sl.start, sl.stop)] for n, sl in layout.items()}
     one = {n: part[n][0] for n in _MEMORY}
 
     def select(condition, yes, no):  # the exact value of one branch, as the scalar code's if
+        if isinstance(condition, bool):  # a fixed choice: the other branch is not built at all
+            return yes if condition else no
         return ca.if_else(condition, yes, no)
+
+    def both(a, b):  # logical and, folded where one side is a fixed choice
+        if isinstance(a, bool):
+            return b if a else False
+        return ca.logic_and(a, b)
 
     def total(values):  # 0.0 + v1 + v2 + ...: the scalar code's running sum
         acc = ca.SX(0.0)
@@ -107,7 +128,7 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
     derivative_input = select(s["derivative_on_measurement"], -measurement, e)
     e_dot = derivative(derivative_input, one["derivative_input_previous"], one["e_dot"], one["have_e"])
     # the discrete law's sets follow the input's move since the FNN's last step (FuzzyNeuralNetwork.output)
-    follows = ca.logic_and(s["discrete_learning"], one["have_e_dot"])
+    follows = both(s["discrete_learning"], one["have_e_dot"])
     moved_a, moved_b = e - one["error_previous"], e_dot - one["e_dot_previous"]
     centres_a = [select(follows, c + moved_a, c) for c in part["c_a"]]
     centres_b = [select(follows, c + moved_b, c) for c in part["c_b"]]
@@ -179,15 +200,17 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
         return new_c, new_s
 
     def learn_sets(centres, widths, x, x_dot):
+        law = s["discrete_learning"]
+        if isinstance(law, bool):  # one law fixed: only it is built
+            return step_sets(centres, widths, x) if law else adapt_sets(centres, widths, x, x_dot)
         euler_c, euler_s = adapt_sets(centres, widths, x, x_dot)
         discrete_c, discrete_s = step_sets(centres, widths, x)
-        law = s["discrete_learning"]
         return ([select(law, discrete, euler) for discrete, euler in zip(discrete_c, euler_c)],
                 [select(law, discrete, euler) for discrete, euler in zip(discrete_s, euler_s)])
 
     new_ca, new_sa = learn_sets(centres_a, part["sigma_a"], e, e_dot)
     new_cb, new_sb = learn_sets(centres_b, part["sigma_b"], e_dot, e_ddot)
-    learns = ca.logic_and(s["uses_fnn"], ca.fabs(tau_c) >= s["learning_dead_zone"])
+    learns = both(s["uses_fnn"], ca.fabs(tau_c) >= s["learning_dead_zone"])
 
     def learned(new, old):
         return [select(learns, n, o) for n, o in zip(new, old)]
@@ -206,6 +229,6 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step"):
     z_next = ca.vertcat(*learned(new_ca, centres_a), *learned(new_sa, part["sigma_a"]),
                         *learned(new_cb, centres_b), *learned(new_sb, part["sigma_b"]), *learned(new_f, f),
                         *[memory[n] for n in _MEMORY])
-    return ca.Function(name, [z, reference, measurement, dt, p], [z_next, tau, tau_c, tau_n, e, e_dot],
+    return ca.Function(name, [z, reference, measurement, dt, p], [z_next, tau, tau_c, ca.SX(tau_n), e, e_dot],
                        ["z", "reference", "measurement", "dt", "p"],
                        ["z_next", "tau", "tau_c", "tau_n", "error", "error_rate"])

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.symbolic import initial_state, settings_vector, state_layout
+from controller.symbolic import flags_of, initial_state, settings_vector, state_layout
 
 from .errors import ConfigurationError, FMIStatusError
 from .master import (OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, reference_samples,
@@ -65,23 +65,24 @@ class _Batch(ctypes.Structure):
                 ("last", _int_p), ("ended", _int_p), ("fmi_status", _int_p), ("fmi_stage", _int_p)]
 
 
-def closed_loop_library(n_a: int, n_b: int):
+def closed_loop_library(n_a: int, n_b: int, flags: tuple[bool, ...] | None = None):
     """The batch's closed loop for one network shape (c/batch_step.c with the generated controller step compiled
-    into it), from the build cache; its `batch_run` with ctypes types."""
+    into it), from the build cache; its `batch_run` with ctypes types. With `flags` (every run's choices alike,
+    `controller.symbolic.flags_of`) the step is specialized to them; without, it reads them from each run's p."""
     from fmu.cache import shared_library
-    from fmu.controller_build import CONTROLLER_CFLAGS, controller_key_parts, controller_source
+    from fmu.controller_build import CONTROLLER_CFLAGS, controller_key_parts, controller_source, flags_label
 
     loop = resources.files("cosim").joinpath("c/batch_step.c").read_bytes()
 
     def write(folder: Path) -> Path:
-        (folder / "controller_step.c").write_text(controller_source(n_a, n_b))
+        (folder / "controller_step.c").write_text(controller_source(n_a, n_b, flags))
         (folder / "batch_step.c").write_bytes(loop)
         unity = folder / "closed_loop.c"
         unity.write_text('#include "controller_step.c"\n#include "batch_step.c"\n')
         return unity
 
-    path = shared_library(f"batch_closed_loop-{n_a}x{n_b}", [loop, *controller_key_parts(n_a, n_b)], write,
-                          CONTROLLER_CFLAGS)
+    path = shared_library(f"batch_closed_loop-{n_a}x{n_b}-{flags_label(flags)}", [loop, *controller_key_parts(n_a, n_b, flags)],
+                          write, CONTROLLER_CFLAGS)
     function = ctypes.CDLL(str(path)).batch_run
     function.restype = ctypes.c_int
     function.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int, ctypes.c_int]
@@ -162,7 +163,8 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     active = np.ones(n, dtype=np.uint8)
     last = np.full(n, -1, dtype=np.intc)
     ended, fmi_status, fmi_stage = (np.zeros(n, dtype=np.intc) for _ in range(3))
-    closed_loop = closed_loop_library(n_a, n_b)
+    choices = {flags_of(c) for c in configs}  # one kind and laws for all (the usual batch): a specialized step
+    closed_loop = closed_loop_library(n_a, n_b, choices.pop() if len(choices) == 1 else None)
 
     plants = []
     unpacked = check_plant_fmu(fmu_path, "cs")  # read, checked and unpacked once; every instance loads the same library

@@ -10,7 +10,7 @@ from __future__ import annotations
 import ctypes
 
 from controller import ControllerConfig, StepResult
-from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout, state_size
+from controller.symbolic import SETTING_NAMES, flags_of, initial_state, settings_vector, state_layout, state_size
 
 __all__ = ["CompiledController", "Theorem1Check"]
 
@@ -36,7 +36,9 @@ class CompiledController(Theorem1Check):
         from fmu.controller_build import controller_library
 
         self.config = config
-        self._library = ctypes.CDLL(str(controller_library(config.n_error_sets, config.n_error_rate_sets)))
+        # the step specialized to this configuration's kind and laws: only their work, the generic step's numbers
+        self._library = ctypes.CDLL(str(controller_library(config.n_error_sets, config.n_error_rate_sets,
+                                                           flags_of(config))))
         self._step = self._library.controller_step
         self._step.restype = ctypes.c_int
         self._layout = state_layout(config.n_error_sets, config.n_error_rate_sets)

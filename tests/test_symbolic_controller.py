@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from controller import make_controller
-from controller.symbolic import SETTING_NAMES, initial_state, settings_vector, state_layout, step_function
+from controller.symbolic import (SETTING_NAMES, flags_of, initial_state, settings_vector, state_layout,
+                                 step_function)
 from tests.helpers import CONTROLLER_CASES as CASES
 from tests.helpers import closed_loop_inputs
 
@@ -34,6 +35,24 @@ def test_symbolic_step_equals_the_python_controller(fmu_path, scenario, kind, se
         np.testing.assert_allclose(z[layout["f"]], python.fnn.consequents, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(z[layout["sigma_a"]], python.fnn.widths_a, rtol=1e-12, atol=1e-12)
     assert z[layout["max_abs_tau_rate"]][0] == pytest.approx(python.max_abs_tau_rate, rel=1e-12)
+
+
+@pytest.mark.parametrize("scenario, kind, settings", CASES)
+def test_a_step_specialized_to_its_choices_computes_the_generic_steps_numbers(fmu_path, scenario, kind, settings):
+    """With the kind and laws fixed (what the compiled controller and the batch run), the branches not taken are
+    not built: fewer operations, and the same doubles as the generic step, every output and memory entry, every
+    step of a real loop."""
+    config, reference, measured = closed_loop_inputs(fmu_path, scenario, kind, settings)
+    generic = step_function(config.n_error_sets, config.n_error_rate_sets)
+    special = step_function(config.n_error_sets, config.n_error_rate_sets, flags=flags_of(config))
+    assert special.n_instructions() < generic.n_instructions()
+    z_generic = z_special = np.array(initial_state(config))
+    p = np.array(settings_vector(config))
+    for r, m in zip(reference, measured):
+        a, b = generic(z_generic, r, m, 1e-3, p), special(z_special, r, m, 1e-3, p)
+        z_generic, z_special = np.array(a[0]).ravel(), np.array(b[0]).ravel()
+        assert np.array_equal(z_generic, z_special, equal_nan=True)
+        assert [float(v) for v in a[1:]] == [float(v) for v in b[1:]]
 
 
 def test_generated_c_equals_the_python_controller(fmu_path, tmp_path):
