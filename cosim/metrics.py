@@ -12,6 +12,7 @@ For the segment [t_s, t_e) with reference omega_d, the change D = omega_d - omeg
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -136,13 +137,20 @@ def noise_run_metrics(time, reference, omega, tau, initial_omega=0.0) -> list[di
             for k, (start, end) in enumerate(spans)]
 
 
+@functools.lru_cache(maxsize=None)
+def _t_quantile(probability: float, dof: int) -> float:
+    """Student's t quantile: what scipy.stats.t.ppf returns (it calls this same scipy.special.stdtrit), without
+    importing scipy.stats (about a second), once per degree of freedom."""
+    from scipy.special import stdtrit
+
+    return float(stdtrit(dof, probability))
+
+
 def mean_interval(values, confidence: float = 0.95) -> tuple[float, float]:
     """Mean and the half-width of its Student-t confidence interval (NaN half-width for one value)."""
-    from scipy import stats
-
     x = np.asarray(values, dtype=float)
     mean = float(np.mean(x))
     if len(x) < 2:
         return mean, math.nan
-    half = float(stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x)))
+    half = float(_t_quantile(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x)))
     return mean, half

@@ -85,15 +85,18 @@ def _chunk_metrics(chunk, kind, fmu_path):
     return out
 
 
-def _run_all(jobs, kind, fmu_path, progress, workers, stop_requested=lambda: False):
-    """Every job (key, scenario) in lockstep batches of BATCH_RUNS, spread over `workers` processes."""
+def _run_all(jobs, kind, fmu_path, progress, pool=None, stop_requested=lambda: False):
+    """Every job (key, scenario) in lockstep batches of BATCH_RUNS, spread over the `pool`'s processes (None:
+    in this process)."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    from .processes import spawn_pool, stop_pool
+    from controller.symbolic import flags_of
 
+    # runs of one learning law and width law side by side: a batch of alike choices steps a specialized controller
+    jobs = sorted(jobs, key=lambda job: flags_of(job[1].controller_config(kind)))
     chunks = [jobs[k:k + BATCH_RUNS] for k in range(0, len(jobs), BATCH_RUNS)]
     out, done = {}, 0
-    if workers <= 1 or len(chunks) == 1:
+    if pool is None or len(chunks) == 1:
         for chunk in chunks:
             if stop_requested():
                 raise KeyboardInterrupt
@@ -102,22 +105,16 @@ def _run_all(jobs, kind, fmu_path, progress, workers, stop_requested=lambda: Fal
             if progress:
                 progress(done, len(jobs))
         return out
-    pool = spawn_pool(workers)
-    try:
-        pending = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
-        while pending:
-            finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-            if stop_requested():  # SIGINT or SIGTERM turned into a request by the command
-                raise KeyboardInterrupt
-            for future in finished:
-                out.update(future.result())
-                done += pending.pop(future)
-                if progress:
-                    progress(done, len(jobs))
-    except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
-        stop_pool(pool)
-        raise
-    pool.shutdown()
+    pending = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
+    while pending:
+        finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+        if stop_requested():  # SIGINT or SIGTERM turned into a request by the command
+            raise KeyboardInterrupt
+        for future in finished:
+            out.update(future.result())
+            done += pending.pop(future)
+            if progress:
+                progress(done, len(jobs))
     return out
 
 
@@ -186,15 +183,25 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
     def report(stage):
         return progress(stage) if progress else None
 
-    pid = _run_all([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
-                    for s in seed_list], "pid", fmu_path, report("PID"), workers, stop_requested)
-    # The dead zone: DEAD_ZONE_FACTOR times the learning error's noise floor in the cell, i.e. the spread of
-    # tau_c of PID alone over the last 2 s before the first reference change, averaged over the seeds.
-    dead_zones = {cell: DEAD_ZONE_FACTOR * float(np.nanmean([pid[(*cell, s)][2] for s in seed_list]))
-                  for cell in conventional}
-    fnn = _run_all([((*cell, law, s), _cell_scenario(base, *cell, law, dead_zones[cell], s)) for cell in conventional
-                    for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path, report("PID + FNN"), workers,
-                   stop_requested)
+    from .processes import spawn_pool, stop_pool
+
+    pool = spawn_pool(workers) if workers > 1 else None  # one pool for both stages: its workers start once
+    try:
+        pid = _run_all([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
+                        for s in seed_list], "pid", fmu_path, report("PID"), pool, stop_requested)
+        # The dead zone: DEAD_ZONE_FACTOR times the learning error's noise floor in the cell, i.e. the spread of
+        # tau_c of PID alone over the last 2 s before the first reference change, averaged over the seeds.
+        dead_zones = {cell: DEAD_ZONE_FACTOR * float(np.nanmean([pid[(*cell, s)][2] for s in seed_list]))
+                      for cell in conventional}
+        fnn = _run_all([((*cell, law, s), _cell_scenario(base, *cell, law, dead_zones[cell], s))
+                        for cell in conventional for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path,
+                       report("PID + FNN"), pool, stop_requested)
+    except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
+        if pool is not None:
+            stop_pool(pool)
+        raise
+    if pool is not None:
+        pool.shutdown()
     rows, cells = [], []
     for cell in conventional:
         n, r, d = cell
