@@ -15,6 +15,7 @@ copyright = "2026, " + author
 from cosim import __version__ as release  # noqa: E402
 
 version = release
+smartquotes = False  # command-line options stay --option, not an en dash
 extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax"]
 source_suffix = {".md": "markdown"}
 exclude_patterns = ["_build", "_gallery"]  # _gallery/figures.md is included by gallery.md
