@@ -19,8 +19,8 @@ COMMANDS = {
     "build-fmu": ("cosim.apps.build_fmu", "write SphericalRobot.fmu (FMI 2.0, Model Exchange and Co-Simulation)"),
     "build-controller-fmu": ("cosim.apps.build_controller_fmu",
                              "write FNNController.fmu: the paper's controller as an FMI Co-Simulation FMU"),
-    "export-system": ("cosim.apps.export_system", "write the closed loop (both FMUs, OspSystemStructure.xml, a "
-                                                  "libcosim scenario) for the Open Simulation Platform"),
+    "export-system": ("cosim.apps.export_system", "write the closed loop for a foreign master: an OSP system "
+                                                  "for libcosim, or (--format ssp) one SSP archive"),
     "validate": ("cosim.apps.validate", "an FMU's problems (FMPy's checks and ours; exit 1 on any), and whether "
                                         "spherebot's master drives it"),
     "simulate": ("cosim.apps.simulate", "co-simulate one scenario with one controller; write CSV + JSON"),

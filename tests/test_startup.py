@@ -25,9 +25,12 @@ print(json.dumps({"status": status, "modules": sorted(m for m in sys.modules
 def test_a_paper_run_imports_no_casadi_and_compiles_nothing(fmu_path, tmp_path):
     """simulate's default steps the compiled controller: with it and the FMU current in the cache (fmu_path built
     the FMU into this session's cache, the controller step is built here), the child compiles nothing."""
+    from controller.symbolic import flags_of
+    from cosim.scenario import load_scenario
     from fmu.controller_build import controller_library
 
-    controller_library(3, 3)
+    config = load_scenario("nominal").controller_config("pid-fnn")
+    controller_library(3, 3, flags_of(config))  # the step specialized to PID + FNN's choices, as simulate uses
     done = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path / "r.csv")], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -1,4 +1,5 @@
-"""`spherebot export-system`: the closed loop for a foreign master, as the Open Simulation Platform reads it.
+"""`spherebot export-system`: the closed loop for a foreign master, as the Open Simulation Platform reads it
+(the default, `--format osp`, below) or as one SSP archive (`--format ssp`: `cosim.apps.ssp_system`).
 
 Writes into one folder: SphericalRobot.fmu and FNNController.fmu, OspSystemStructure.xml (the two
 simulators, their initial values from the scenario and the controller's settings, plant omega ->
