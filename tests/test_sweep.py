@@ -127,6 +127,21 @@ def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
     assert len(pd.read_csv(out / "metrics.csv")) == len(done)
 
 
+def test_chunks_keep_alike_controller_choices_together(study_dir):
+    """Cases that differ in a controller choice (here the learning law) never share a chunk, so every chunk's
+    batch steps a controller specialized to its choices rather than the generic step."""
+    from controller.symbolic import flags_of
+    from cosim.apps.sweep import case_scenario, plan_chunks
+
+    (study_dir / "laws.toml").write_text(STUDY.replace('"plant.zeta" = [0.2, 0.5]',
+                                                       '"controller.learning_law" = ["euler", "discrete"]'))
+    study = load_study(study_dir / "laws.toml")
+    chunks = plan_chunks(study, study.cases, workers=1, chunk=8)
+    assert sorted(len(c) for c in chunks) == [4, 4]
+    for part in chunks:
+        assert len({flags_of(case_scenario(study, c).controller_config(study.controller)) for c in part}) == 1
+
+
 def test_chunked_results_equal_single_runs(study_dir, fmu_path):
     """Lockstep chunks give each case what the single-run master gives it alone: the same metrics, to the bit."""
     from cosim.apps.sweep import _case_row, case_id, case_scenario, plan_chunks

@@ -312,8 +312,12 @@ def lockstep_key(study: Study, overrides: dict):
     s = case_scenario(study, overrides)
     if any(abs(t / s.step - round(t / s.step)) > 1e-9 for t, _ in s.damping):
         return None
+    from controller.symbolic import flags_of
+
     config = s.controller_config(study.controller)
-    return (s.step, s.stop_time, config.n_error_sets, config.n_error_rate_sets)
+    # the choices too (width law, derivative input, learning law): a batch of alike choices steps a specialized
+    # controller (controller.symbolic.step_function(flags=...)), a mixed one the generic step
+    return (s.step, s.stop_time, config.n_error_sets, config.n_error_rate_sets, flags_of(config))
 
 
 TASKS_PER_WORKER = 4  # chunks per worker: enough to balance uneven cases and to resume finely, few enough to be cheap
