@@ -198,3 +198,20 @@ def test_bad_input_gets_one_line_and_nothing_written(fmu_path, tmp_path, capsys)
     before = out.read_bytes()
     refused(["--scenario", "noisy", "--out", str(out)], "[noise]")
     assert out.read_bytes() == before
+
+
+def test_a_plant_fmu_named_like_the_source_keeps_its_own_file(fmu_path, tmp_path):
+    import shutil
+
+    from fmpy.ssp.ssd import read_ssd
+
+    plant = tmp_path / "ScenarioSignals.fmu"
+    shutil.copyfile(fmu_path, plant)
+    out = export(tmp_path, "nominal", "pid", plant)
+    with zipfile.ZipFile(out) as archive:
+        names = archive.namelist()
+        assert len(names) == len(set(names))
+        sources = {c.name: c.source for c in read_ssd(str(out)).system.elements}
+        assert len(set(sources.values())) == 3
+        assert archive.read(sources["plant"]) == fmu_path.read_bytes()
+        assert archive.read(sources["signals"]) != fmu_path.read_bytes()

@@ -174,8 +174,11 @@ def export_ssp(scenario, kind: str, out_file, plant_fmu, controller_fmu, signals
     check_exportable(scenario, "an SSP engine")
     out = check_archive_path(out_file, (plant_fmu, controller_fmu, signals_fmu))
     plant_name, controller_name = fmu_names(plant_fmu, controller_fmu)
+    signals_name = Path(signals_fmu).name
+    if signals_name in (plant_name, controller_name):  # a plant or controller FMU that bears the source's name
+        signals_name = f"{Path(signals_name).stem}_{SIGNALS}{Path(signals_name).suffix}"
     fmus = {PLANT: (plant_name, plant_fmu), CONTROLLER: (controller_name, controller_fmu),
-            SIGNALS: (Path(signals_fmu).name, signals_fmu)}
+            SIGNALS: (signals_name, signals_fmu)}
     sources = {name: f"resources/{file}" for name, (file, _) in fmus.items()}
     ssv = {name: f"resources/{name}.ssv" for name in fmus}
     set_name = parameter_set_name(scenario, kind)
