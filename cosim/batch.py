@@ -81,8 +81,8 @@ def closed_loop_library(n_a: int, n_b: int, flags: tuple[bool, ...] | None = Non
         unity.write_text('#include "controller_step.c"\n#include "batch_step.c"\n')
         return unity
 
-    path = shared_library(f"batch_closed_loop-{n_a}x{n_b}-{flags_label(flags)}", [loop, *controller_key_parts(n_a, n_b, flags)],
-                          write, CONTROLLER_CFLAGS)
+    path = shared_library(f"batch_closed_loop-{n_a}x{n_b}-{flags_label(flags)}",
+                          [loop, *controller_key_parts(n_a, n_b, flags)], write, CONTROLLER_CFLAGS)
     function = ctypes.CDLL(str(path)).batch_run
     function.restype = ctypes.c_int
     function.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int, ctypes.c_int]

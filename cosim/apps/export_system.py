@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ..errors import UsageError
 from ..results import check_output_folder, write_files
-from .systems import CONTROLLER, PLANT, check_exportable, fmu_names
+from .systems import CONTROLLER, PLANT, check_exportable, fmu_names, libcosim_omega
 
 __all__ = ["export_system", "SYSTEM_FILE", "SCENARIO_FILE"]
 
@@ -94,27 +94,15 @@ def run_in_libcosim(system_dir, step: float, stop_time: float):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
-    from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
     system_dir = Path(system_dir)
     execution = CosimExecution.from_osp_config_file(str(system_dir / SYSTEM_FILE))
     manager = CosimManipulator.create_scenario_manager()
     execution.add_manipulator(manager)
-    observer = CosimObserver.create_last_value()
-    execution.add_observer(observer)
-    index = execution.slave_index_from_instance_name(PLANT)
-    omega_vr = next(v.reference for v in execution.slave_variables(index) if v.name.decode() == "omega")
     if not execution.load_scenario(manager, str(system_dir / SCENARIO_FILE)):
         raise RuntimeError("libcosim did not load the scenario")
-    nanoseconds = int(round(step * 1e9))
-    times, omega = [], []
-    for k in range(1, int(round(stop_time / step)) + 1):  # the first step initializes
-        if not execution.step():
-            raise RuntimeError(f"libcosim's step {k} failed")
-        times.append(k * nanoseconds / 1e9)
-        omega.append(observer.last_real_values(index, [omega_vr])[0])
-    return times, omega
+    return libcosim_omega(execution, int(round(stop_time / step)))
 
 
 FORMATS = ("osp", "ssp")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from ..errors import ConfigurationError
 from ..results import check_output_path
-from .systems import CONTROLLER, PLANT, SIGNALS, check_exportable, fmu_names
+from .systems import CONTROLLER, PLANT, SIGNALS, check_exportable, fmu_names, libcosim_omega
 
 __all__ = ["SSD_FILE", "ENGINES", "check_archive_path", "export_ssp", "parameter_set_name", "scenario_signals", "run_in_ecos",
            "run_in_libcosim", "run_in_fmpy"]
@@ -226,21 +226,9 @@ def run_in_libcosim(ssp_file, step: float, stop_time: float):
     annotation, each component's first parameter set); return (times [s], omega [rad/s]) after every step."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
-    execution = CosimExecution.from_ssp_file(str(ssp_file))
-    observer = CosimObserver.create_last_value()
-    execution.add_observer(observer)
-    index = execution.slave_index_from_instance_name(PLANT)
-    omega_vr = next(v.reference for v in execution.slave_variables(index) if v.name.decode() == "omega")
-    times, omega = [], []
-    for k in range(1, _steps(step, stop_time) + 1):
-        if not execution.step():
-            raise RuntimeError(f"libcosim's step {k} failed")
-        times.append(execution.status().current_time / 1e9)
-        omega.append(observer.last_real_values(index, [omega_vr])[0])
-    return times, omega
+    return libcosim_omega(CosimExecution.from_ssp_file(str(ssp_file)), _steps(step, stop_time))
 
 
 def run_in_fmpy(ssp_file, step: float, stop_time: float):

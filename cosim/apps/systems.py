@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..errors import ConfigurationError
 
-__all__ = ["PLANT", "CONTROLLER", "SIGNALS", "check_exportable", "fmu_names"]
+__all__ = ["PLANT", "CONTROLLER", "SIGNALS", "check_exportable", "fmu_names", "libcosim_omega"]
 
 PLANT, CONTROLLER, SIGNALS = "plant", "controller", "signals"  # the components' (simulators') names
 
@@ -32,3 +32,21 @@ def fmu_names(plant_fmu, controller_fmu) -> tuple[str, str]:
         stem, suffix = Path(plant_name).stem, Path(plant_name).suffix
         plant_name, controller_name = f"{stem}_plant{suffix}", f"{stem}_controller{suffix}"
     return plant_name, controller_name
+
+
+def libcosim_omega(execution, steps: int):
+    """Step a libcosim execution (libcosimpy, set up and with its scenario loaded) `steps` times; return (times [s],
+    omega [rad/s]) after every step, the plant's omega as an observer saw it."""
+    from libcosimpy.CosimObserver import CosimObserver
+
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    index = execution.slave_index_from_instance_name(PLANT)
+    omega_vr = next(v.reference for v in execution.slave_variables(index) if v.name.decode() == "omega")
+    times, omega = [], []
+    for k in range(1, steps + 1):
+        if not execution.step():
+            raise RuntimeError(f"libcosim's step {k} failed")
+        times.append(execution.status().current_time / 1e9)  # libcosim counts integer nanoseconds
+        omega.append(observer.last_real_values(index, [omega_vr])[0])
+    return times, omega
