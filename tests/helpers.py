@@ -8,6 +8,15 @@ import subprocess
 
 import pytest
 
+def ecos_missing() -> str | None:
+    """Why Vico's ecos cannot run here (None: it can)."""
+    try:
+        import ecospy  # noqa: F401  (loads libecosc, which needs Debian's libtbb12)
+    except (ImportError, OSError) as exc:
+        return f"ecospy does not load here ({exc}); pip install ecospy and apt-get install libtbb12"
+    return None
+
+
 # A scenario that uses every part of a system export: a changed plant parameter, an initial state, the
 # controller's settings with a 2 x 3 network, reference steps and a damping change, at a 2 ms step.
 SYSTEM_SCENARIO = """
@@ -32,7 +41,7 @@ n_error_sets = 2
 # step, its C, the controller FMU): every kind, noise, damping steps, the opt-in laws, another network shape.
 CONTROLLER_CASES = [
     ("nominal", "pid-fnn", {}), ("nominal", "pd-fnn", {}), ("nominal", "pid", {}), ("nominal", "pd", {}),
-    ("noisy", "pid-fnn", {}),  # derivative spikes: where a one-ulp difference (CasADi's x**3) showed
+    ("noisy", "pid-fnn", {}),  # derivative spikes: where a one-ulp difference (x**3 against x*sq(x)) showed
     ("damping-steps", "pid-fnn", {}),
     ("nominal", "pid-fnn", {"width_law": "per-set", "learning_dead_zone": 0.01, "derivative_time_constant": 0.01}),
     ("nominal", "pd-fnn", {"n_error_sets": 2, "n_error_rate_sets": 4, "learning_rate": 30.0}),

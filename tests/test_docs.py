@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import ecos_missing
+
 ROOT = Path(__file__).resolve().parent.parent
 TUTORIALS = sorted((ROOT / "docs" / "tutorials").glob("*.md"))
 
@@ -17,13 +19,23 @@ def test_there_is_a_tutorial_per_use():
     assert [p.stem for p in TUTORIALS] == ["export", "reproduce", "scenario", "study"]
 
 
+ECOS_EXAMPLES = ("run_in_ecos(", "times[-1]")  # the examples that run Vico's ecos or read what it gave
+
+
 @pytest.mark.parametrize("page", TUTORIALS, ids=[p.stem for p in TUTORIALS])
 def test_the_tutorials_code_runs(page, fmu_path):
     """The page's >>> examples, run as doctests (fmu_path: the session's FMU in its private cache, which the
-    pages' build_fmu() finds current)."""
-    failures, tried = doctest.testfile(str(page), module_relative=False, optionflags=doctest.ELLIPSIS,
-                                       verbose=False, report=True)
+    pages' build_fmu() finds current). Where ecospy does not load, every other example runs, then the test
+    is skipped with the reason."""
+    test = doctest.DocTestParser().get_doctest(page.read_text(), {}, page.stem, str(page), 0)
+    missing = ecos_missing()
+    left_out = [e for e in test.examples if missing and any(name in e.source for name in ECOS_EXAMPLES)]
+    test.examples = [e for e in test.examples if e not in left_out]
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
+    failures, tried = runner.run(test)
     assert tried > 3 and failures == 0
+    if left_out:
+        pytest.skip(f"{tried} examples passed; {len(left_out)} left out: {missing}")
 
 
 @pytest.mark.slow

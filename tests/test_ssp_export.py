@@ -14,18 +14,10 @@ from cosim.cli import main
 from cosim.master import run
 from cosim.scenario import load_scenario
 from tests.helpers import SYSTEM_SCENARIO as CUSTOM
-from tests.helpers import initialized_slave
+from tests.helpers import ecos_missing, initialized_slave
 
 
-def _ecos_available():
-    try:
-        import ecospy  # noqa: F401  (loads libecosc, which needs Debian's libtbb12)
-    except (ImportError, OSError) as exc:
-        return f"ecospy does not load here ({exc}); pip install ecospy and apt-get install libtbb12"
-    return None
-
-
-needs_ecos = pytest.mark.skipif(_ecos_available() is not None, reason=str(_ecos_available()))
+needs_ecos = pytest.mark.skipif(ecos_missing() is not None, reason=str(ecos_missing()))
 
 
 
