@@ -12,17 +12,26 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["generate_model_functions", "generate_config_header", "dependency_sparsity"]
+__all__ = ["shared_subexpressions", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
 
 _MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
                  "flag": "MINIMUM_FLAG", "built": "MINIMUM_BUILT"}
+
+
+def shared_subexpressions(function: ca.Function) -> ca.Function:
+    """`function` with every repeated subexpression computed once (CasADi's common subexpression elimination),
+    for the C generator: the same doubles, since one operation on the same operands rounds alike. The plant's
+    ODE as derived takes sin or cos of its one angle seven times; this leaves one sin and one cos."""
+    args = function.sx_in()
+    return ca.Function(function.name(), args, function.call(args), function.name_in(), function.name_out(),
+                       {"cse": True})
 
 
 def generate_model_functions(directory, model) -> list[str]:
     """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator; return the file names."""
     gen = ca.CodeGenerator("model_functions.c", {"with_header": True})
     for f in model.function_set().values():
-        gen.add(f)
+        gen.add(shared_subexpressions(f))
     gen.generate(f"{Path(directory)}{os.sep}")  # the prefix: no change of the process's directory
     return ["model_functions.c", "model_functions.h"]
 

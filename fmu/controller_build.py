@@ -21,6 +21,7 @@ __all__ = ["CONTROLLER_CFLAGS", "flags_label", "controller_key_parts", "controll
 # -ffp-contract=off: no fused multiply-adds, so the compiled step computes the Python controller's doubles.
 CONTROLLER_CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
 _SOURCES = ("symbolic.py", "fnn.py", "config.py")
+_GENERATOR_SOURCES = ("controller_build.py", "codegen.py")
 
 
 def flags_label(flags) -> str:
@@ -29,9 +30,10 @@ def flags_label(flags) -> str:
 
 
 def controller_key_parts(n_a: int, n_b: int, flags: tuple[bool, ...] | None = None) -> list[bytes | str]:
-    """What the generated step depends on: the controller's sources, CasADi's version, the shape, the fixed
-    choices (none: the generic step)."""
+    """What the generated step depends on: the controller's sources and the generator's, CasADi's version, the
+    shape, the fixed choices (none: the generic step)."""
     parts: list[bytes | str] = [resources.files("controller").joinpath(name).read_bytes() for name in _SOURCES]
+    parts += [resources.files("fmu").joinpath(name).read_bytes() for name in _GENERATOR_SOURCES]
     return parts + [_casadi_version(), f"{n_a}x{n_b}", flags_label(flags)]
 
 
@@ -41,8 +43,10 @@ def controller_source(n_a: int = 3, n_b: int = 3, flags: tuple[bool, ...] | None
 
     from controller.symbolic import step_function
 
+    from .codegen import shared_subexpressions
+
     generator = ca.CodeGenerator("controller_step.c", {"with_header": False})
-    generator.add(step_function(n_a, n_b, flags=flags))
+    generator.add(shared_subexpressions(step_function(n_a, n_b, flags=flags)))
     return generator.dump()
 
 
