@@ -183,7 +183,7 @@ class BatchController:
             s_sq = np.where(self.per_set_widths, np.maximum(s * s, floor * floor), s_sq)
         g = gain[:, None]
         centres += dt * (x_dot[:, None] + s * g)
-        new = widths - dt * (widths + widths**3 / s_sq) * g
+        new = widths - dt * (widths + widths * widths * widths / s_sq) * g
         np.minimum(np.maximum(new, floor, out=new), SIGMA_CEILING, out=widths)  # floor per run; np.clip costs more
 
     @property

@@ -266,7 +266,7 @@ class FuzzyNeuralNetwork:
                 s_sq = s_k * s_k
                 if s_sq < floor_sq:
                     s_sq = floor_sq
-            sigma_new = sigma - dt * (sigma + sigma**3 / s_sq) * gain
+            sigma_new = sigma - dt * (sigma + sigma * sigma * sigma / s_sq) * gain  # the cube by products, as C
             widths[k] = SIGMA_CEILING if sigma_new > SIGMA_CEILING else (floor if sigma_new < floor else sigma_new)
 
     def parameters(self) -> dict[str, list[float]]:

@@ -160,9 +160,6 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step", fla
             new_f.append(f[index] - step_a * b)
             index += 1
 
-    # sigma**3 as C's pow(sigma, 3), which Python's ** calls: CasADi rewrites a constant exponent 3 as
-    # sigma*sq(sigma), one ulp apart now and then, so the exponent is given as an expression it cannot fold.
-    cube = ca.if_else(s["delta"] > 0, 3.0, 3.0)
 
     def adapt_sets(centres, widths, x, x_dot):
         floor = s["sigma_floor"]
@@ -176,7 +173,7 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step", fla
             own = s_k * s_k
             own = select(own < floor_sq, floor_sq, own)
             s_sq = select(s["per_set_widths"], own, summed)
-            sigma_new = sigma - dt * (sigma + ca.power(sigma, cube) / s_sq) * gain
+            sigma_new = sigma - dt * (sigma + sigma * sigma * sigma / s_sq) * gain  # (sigma sigma) sigma, as Python
             new_s.append(select(sigma_new > SIGMA_CEILING, SIGMA_CEILING, select(sigma_new < floor, floor, sigma_new)))
         return new_c, new_s
 
