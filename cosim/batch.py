@@ -62,7 +62,8 @@ class _Batch(ctypes.Structure):
                 ("z", _double_p), ("p", _double_p), ("states", _double_p), ("zeta", _double_p),
                 ("noise_kind", _uint8_p), ("reference", _double_p), ("noise", _double_p),
                 ("logs", _double_p * len(_LOGS)), ("state_log", _double_p), ("active", _uint8_p),
-                ("last", _int_p), ("ended", _int_p), ("fmi_status", _int_p), ("fmi_stage", _int_p)]
+                ("last", _int_p), ("applied", _double_p), ("ended", _int_p), ("fmi_status", _int_p),
+                ("fmi_stage", _int_p)]
 
 
 def closed_loop_library(n_a: int, n_b: int, flags: tuple[bool, ...] | None = None):
@@ -115,21 +116,27 @@ def _signal_powers(scenarios, kind, fmu_path) -> list[float | None]:
     for s, key in zip(scenarios, keys):
         if key is not None:
             quiet.setdefault(key, s.without_noise())
-    powers = dict(zip(quiet, map(signal_power, run_batch(list(quiet.values()), kind, fmu_path))))
+    quiet_runs = run_batch(list(quiet.values()), kind, fmu_path, columns=("omega", "tau"))  # what signal_power reads
+    powers = dict(zip(quiet, map(signal_power, quiet_runs)))
     return [powers[key] if key is not None else None for key in keys]
 
 
-def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> list[RunResult]:
+def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
+              columns: tuple[str, ...] | None = None) -> list[RunResult]:
     """Run every scenario with the same controller kind and network shape, in lockstep (Co-Simulation).
 
     Each result is what ``run(scenario, kind, fmu_path, "cs")`` gives, bit for bit: the loop is compiled
     C (c/batch_step.c) that makes the single run's operations with the compiled controller step. A run
     that diverges or whose FMI call fails ends alone (`diverged`, or `failed` with the call named);
-    the others go on.
+    the others go on. With `columns`, the results hold only those of their columns (time and reference
+    always): a caller that reduces each run to a few measures keeps a fraction of the samples in memory.
     """
     if not scenarios:
         return []
     _check_lockstep(scenarios)
+    if columns is not None and (unknown := set(columns) - set(_LOGS) - set(STATE_COLUMNS) - {"time", "reference"}):
+        raise ValueError(f"run_batch: unknown columns {sorted(unknown)}; allowed: {_LOGS + STATE_COLUMNS}")
+    kept = set(_LOGS + STATE_COLUMNS) if columns is None else set(columns)
     started = _time.perf_counter()
     n = len(scenarios)
     configs = [s.controller_config(kind) for s in scenarios]
@@ -158,10 +165,11 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
             damping.setdefault(int(round(t / h)), []).append((i, z))
     z = np.array([initial_state(c) for c in configs])
     p = np.array([settings_vector(c) for c in configs])
-    logs = np.empty((len(_LOGS), n, stride))
-    state_log = np.empty((n, stride, len(STATE_COLUMNS)))
+    logs = {name: np.empty((n, stride)) for name in _LOGS if name in kept}
+    state_log = np.empty((n, stride, len(STATE_COLUMNS))) if kept & set(STATE_COLUMNS) else None
     active = np.ones(n, dtype=np.uint8)
     last = np.full(n, -1, dtype=np.intc)
+    tau_applied = np.zeros(n)
     ended, fmi_status, fmi_stage = (np.zeros(n, dtype=np.intc) for _ in range(3))
     choices = {flags_of(c) for c in configs}  # one kind and laws for all (the usual batch): a specialized step
     closed_loop = closed_loop_library(n_a, n_b, choices.pop() if len(choices) == 1 else None)
@@ -187,9 +195,11 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
                        do_step=functions("fmi2DoStep"), get_real=functions("fmi2GetReal"), vr_tau=fmu0.vr["tau"],
                        vr_states=keep["vr_states"], z=_ptr(z), p=_ptr(p), states=_ptr(states), zeta=_ptr(zeta),
                        noise_kind=noise_kind.ctypes.data_as(_uint8_p), reference=_ptr(reference), noise=_ptr(noise),
-                       logs=(_double_p * len(_LOGS))(*[_ptr(logs[j]) for j in range(len(_LOGS))]),
-                       state_log=_ptr(state_log), active=active.ctypes.data_as(_uint8_p),
-                       last=last.ctypes.data_as(_int_p), ended=ended.ctypes.data_as(_int_p),
+                       logs=(_double_p * len(_LOGS))(*[_ptr(logs[name]) if name in logs else None
+                                                       for name in _LOGS]),
+                       state_log=None if state_log is None else _ptr(state_log),
+                       active=active.ctypes.data_as(_uint8_p),
+                       last=last.ctypes.data_as(_int_p), applied=_ptr(tau_applied), ended=ended.ctypes.data_as(_int_p),
                        fmi_status=fmi_status.ctypes.data_as(_int_p), fmi_stage=fmi_stage.ctypes.data_as(_int_p))
         report_every = max(1, min(n_steps // 100, 100))
         # segments: up to the next damping change (applied before its sample's controller step, as a single
@@ -216,10 +226,11 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     results = []
     for i, s in enumerate(scenarios):
         rows = int(last[i]) + 1
-        names = result_columns(s)
+        names = tuple(name for name in result_columns(s) if name in kept or name in ("time", "reference"))
         data = {"time": np.arange(rows) * h, "reference": reference[i, :rows]}
-        data.update({name: logs[j, i, :rows] for j, name in enumerate(_LOGS) if name in names})
-        data.update({name: state_log[i, :rows, j] for j, name in enumerate(STATE_COLUMNS)})
+        data.update({name: logs[name][i, :rows] for name in _LOGS if name in names})
+        if state_log is not None:
+            data.update({name: state_log[i, :rows, j] for j, name in enumerate(STATE_COLUMNS) if name in names})
         rate = float(z[i, layout])
         held = rate < configs[i].learning_rate if configs[i].uses_fnn and rows >= 2 else None
         result = RunResult(scenario=s, kind=kind, mode="cs", columns=names, _rows=None, data=data,
@@ -228,7 +239,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
                            theorem1_condition_held=held, max_abs_tau_rate=rate)
         if ended[i] == 1:
             result.diverged = True
-            omega, tau = logs[0, i, rows - 1], logs[_LOGS.index("tau_applied"), i, rows - 1]
+            omega, tau = states[i, OMEGA_STATE], tau_applied[i]
             result.message = (f"the run diverged at t = {data['time'][-1]:.6g} s (omega = {omega:.6g} rad/s, "
                               f"tau = {tau:.6g} N.m; bound |omega| <= {OMEGA_BOUND:g} rad/s)")
         elif ended[i] == 2:
@@ -241,9 +252,9 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None) -> 
     return results
 
 
-def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS):
+def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS, columns: tuple[str, ...] | None = None):
     """`run_batch` over any number of scenarios, `size` at a time: yields each result in order, and holds at most
     one batch's samples (a caller that reduces each result to metrics needs memory for `size` runs, not all)."""
     scenarios = list(scenarios)
     for start in range(0, len(scenarios), size):
-        yield from run_batch(scenarios[start:start + size], kind, fmu_path)
+        yield from run_batch(scenarios[start:start + size], kind, fmu_path, columns=columns)

@@ -113,6 +113,24 @@ def test_a_diverging_run_does_not_stop_the_others(fmu_path):
     assert bad.diverged and not bad.complete and len(bad.rows) < 100
 
 
+def test_a_batch_that_keeps_some_columns_keeps_them_as_they_are(fmu_path):
+    """columns= (what a sweep's metrics read): the kept arrays are the full batch's; a diverged run says the same."""
+    base = dataclasses.replace(load_scenario("noisy"), stop_time=2.0)
+    torque = dataclasses.replace(base, noise_where="torque", snr_db=25.0)
+    scenarios = [base, torque, dataclasses.replace(base, controller={"k_d": 0.5})]
+    full = run_batch(scenarios, "pid-fnn", fmu_path)
+    kept = run_batch(scenarios, "pid-fnn", fmu_path, columns=("omega", "tau_c", "theta"))
+    assert full[2].diverged and kept[2].diverged and full[2].message == kept[2].message
+    for whole, part in zip(full, kept):
+        assert part.columns == ("time", "reference", "omega", "tau_c", "theta")
+        for name in part.columns:
+            assert part.array(name).tobytes() == whole.array(name).tobytes()
+        assert (part.complete, part.max_abs_tau_rate, part.noise_std) == (whole.complete, whole.max_abs_tau_rate,
+                                                                          whole.noise_std)
+    with pytest.raises(ValueError, match="unknown columns.*omgea"):
+        run_batch(scenarios[:1], "pid", fmu_path, columns=("omgea",))
+
+
 def test_batch_constraints_are_explained(fmu_path, tmp_path):
     base = load_scenario("nominal")
     with pytest.raises(ConfigurationError, match="one step and stop_time"):

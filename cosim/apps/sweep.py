@@ -216,6 +216,9 @@ def _worker_fmu(fmu_bytes: bytes) -> str:
     return _WORKER_FMUS[digest]
 
 
+CASE_ROW_COLUMNS = ("omega", "tau_c", "tau_n")  # what _case_row reads of a run, beside time and reference
+
+
 def _case_row(study: Study, identifier: str, overrides: dict, result) -> dict:
     """A case's metrics row from its run."""
     from ..metrics import run_metrics, takeover_ratios
@@ -278,7 +281,8 @@ def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, fmu_label: str,
     for start in range(0, len(chunk), BATCH_RUNS):
         part = chunk[start:start + BATCH_RUNS]
         try:
-            results = run_batch([case_scenario(study, overrides) for overrides in part], study.controller, fmu_path)
+            results = run_batch([case_scenario(study, overrides) for overrides in part], study.controller, fmu_path,
+                                columns=None if save_run else CASE_ROW_COLUMNS)
         except Exception:  # e.g. an instance the FMU refused: run the cases alone, each recorded on its own
             for overrides in part:
                 outcomes.extend(run_case(study, overrides, fmu_bytes, fmu_label, save_run))

@@ -38,10 +38,11 @@ typedef struct {
     const double *zeta;              /* n: the damping now (the caller changes it at events) */
     const unsigned char *noise_kind; /* n: NOISE_* */
     const double *reference, *noise; /* n x (n_steps + 1) */
-    double *logs[N_COLUMNS];         /* LOG_* */
-    double *state_log;               /* n x (n_steps + 1) x N_STATES */
+    double *logs[N_COLUMNS];         /* LOG_*; NULL: that column is not kept */
+    double *state_log;               /* n x (n_steps + 1) x N_STATES, or NULL: the states are not kept */
     unsigned char *active;           /* n: 1 while the run goes on */
     int *last;                       /* n: the last sample logged */
+    double *applied;                 /* n: its applied torque (states holds its states) */
     int *ended;                      /* n: 0 running or complete, 1 diverged, 2 an FMI call failed */
     int *fmi_status, *fmi_stage;     /* n: with ended = 2, the status and the call (1 set, 2 doStep, 3 get) */
 } batch_t;
@@ -72,12 +73,14 @@ int batch_run(batch_t *b, int k_begin, int k_end) {
             if (controller_step(arg, res, iw, w, 0) != 0) { failed = 1; break; }
             memcpy(z, z_next, sizeof(double) * b->nz);
             double applied = b->noise_kind[i] == NOISE_TORQUE ? out[0] + b->noise[at] : out[0];
-            double *const *log = b->logs;
-            log[LOG_OMEGA][at] = omega; log[LOG_MEASURED][at] = measured; log[LOG_ERROR][at] = out[3];
-            log[LOG_TAU][at] = out[0]; log[LOG_TAU_C][at] = out[1]; log[LOG_TAU_N][at] = out[2];
-            log[LOG_ZETA][at] = b->zeta[i]; log[LOG_TAU_APPLIED][at] = applied;
-            memcpy(b->state_log + at * N_STATES, x, sizeof(double) * N_STATES);
+            const double row[N_COLUMNS] = {[LOG_OMEGA] = omega, [LOG_MEASURED] = measured, [LOG_ERROR] = out[3],
+                                           [LOG_TAU] = out[0], [LOG_TAU_C] = out[1], [LOG_TAU_N] = out[2],
+                                           [LOG_ZETA] = b->zeta[i], [LOG_TAU_APPLIED] = applied};
+            for (int j = 0; j < N_COLUMNS; j++)
+                if (b->logs[j]) b->logs[j][at] = row[j];
+            if (b->state_log) memcpy(b->state_log + at * N_STATES, x, sizeof(double) * N_STATES);
             b->last[i] = k;
+            b->applied[i] = applied;
             if (!(isfinite(omega) && -b->omega_bound <= omega && omega <= b->omega_bound && isfinite(applied))) {
                 b->ended[i] = 1;
                 b->active[i] = 0;
