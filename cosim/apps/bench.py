@@ -4,10 +4,11 @@ Rows, all on the nominal scenario with PID + FNN (15,000 plant steps; every row 
 them): (a) the ME master (RK4 in Python over the FMU's derivatives), (b) the CS master (the
 FMU's doStep), (b2, b3) with the compiled controller and the controller FMU, (c) the
 controller step alone, (d) an in-process loop over the CasADi ODE Function (no FMU), (e) a
-compiled lower bound: plant and controller generated to C by CasADi and looped in C, (f) the
-plain NumPy loop of cosim/numpy_baseline.py, (g) a batch of 128 runs in the compiled lockstep
-loop, per run; then whole processes: `spherebot simulate` three ways, the NumPy script and the
-hand-written FMPy loop (both writing their rows as a user's script would), the start-up of
+compiled lower bound: plant and controller generated to C by CasADi as one function, every
+constant folded, looped in C, (f) the plain NumPy loop of cosim/numpy_baseline.py, (g) a
+batch of 128 runs in the compiled lockstep loop, per run, (g2) the same batch keeping only the
+columns a sweep's metrics read; then whole processes: `spherebot simulate` three ways, the NumPy
+script and the hand-written FMPy loop (both writing their rows as a user's script would), the start-up of
 `spherebot simulate` (a one-step scenario), a sweep of 128 (or --sweep-cases N) noisy cases on
 a LocalCluster against one process running the same cases in lockstep batches.
 
@@ -160,9 +161,9 @@ double bench_loop(long steps, double h, double *z, int nz, double *seconds) {
     if (sz_arg > 8 || sz_res > 8 || sz_w > 8192 || sz_iw > 64 || nz > 256) return -1.0;
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (long step = 0; step < steps; step++) {
-        double t = step * h;
+        double t = step * h, plant_step = (step + 1) * h - t;
         reference = t >= 10.0 - 1e-12 ? 1.5 : (t >= 5.0 - 1e-12 ? 2.0 : 1.0);
-        arg[0] = z; arg[1] = &reference; res[0] = z_next;
+        arg[0] = z; arg[1] = &reference; arg[2] = &plant_step; res[0] = z_next;
         closed_loop(arg, res, iw, w, 0);
         memcpy(z, z_next, sizeof(double) * nz);
     }
@@ -173,11 +174,17 @@ double bench_loop(long steps, double h, double *z, int nz, double *seconds) {
 """
 
 
+COMPILED_ROW = "(e) compiled lower bound (the closed loop as one generated function, looped in C)"
+BATCH_ROW = "(g) batch of {n} runs in lockstep (CS), per run, every column kept"
+METRICS_BATCH_ROW = "(g2) the same batch keeping what a sweep's metrics read (omega, tau_c, tau_n)"
+
+
 def _closed_loop_function(h: float):
     """One sampling period of the nominal PID + FNN loop as one CasADi Function (z, reference) -> z', z the plant's
     states then the controller's memory: the batch's two definitions inlined into one expression, the
     controller step of `controller.symbolic` and the plant FMU's ODE of `fmu.plant` stepped by RK4 as the FMU's
-    doStep does. Returns it and the z it starts from."""
+    doStep does (its step t_k+1 - t_k an input, as the master's grid gives it). Returns it and the z it starts
+    from."""
     import casadi as ca
 
     from controller.symbolic import initial_state, settings_vector, state_size, step_function
@@ -200,12 +207,14 @@ def _closed_loop_function(h: float):
     x, memory = z[:4], z[4:]
     z_next, tau = step(memory, reference, x[2], h, p_controller)[:2]  # the SX Function inlined
     u = ca.vertcat(tau, zeta)
+    plant_step = ca.SX.sym("plant_step")  # t_k+1 - t_k on the grid k h, as the master's doStep gets it
     k1 = ode(x, u, p_plant)
-    k2 = ode(x + 0.5 * h * k1, u, p_plant)
-    k3 = ode(x + 0.5 * h * k2, u, p_plant)
-    k4 = ode(x + h * k3, u, p_plant)
-    x_next = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return ca.Function("closed_loop", [z, reference], [ca.vertcat(x_next, z_next)]), [0.0] * 4 + initial_state(config)
+    k2 = ode(x + 0.5 * plant_step * k1, u, p_plant)
+    k3 = ode(x + 0.5 * plant_step * k2, u, p_plant)
+    k4 = ode(x + plant_step * k3, u, p_plant)
+    x_next = x + plant_step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return ca.Function("closed_loop", [z, reference, plant_step], [ca.vertcat(x_next, z_next)]), \
+        [0.0] * 4 + initial_state(config)
 
 
 def _compiled_lower_bound(steps):
@@ -216,12 +225,13 @@ def _compiled_lower_bound(steps):
     import casadi as ca
 
     from fmu.cache import shared_library
+    from fmu.codegen import shared_subexpressions
     from fmu.controller_build import CONTROLLER_CFLAGS
 
     h = 1e-3
     function, z0 = _closed_loop_function(h)
     generator = ca.CodeGenerator("closed_loop.c", {"with_header": False})
-    generator.add(function)
+    generator.add(shared_subexpressions(function))  # generated as the batch's own steps are
     source = generator.dump()
 
     def write(folder: Path) -> Path:
@@ -247,12 +257,12 @@ def _compiled_lower_bound(steps):
 BATCH_PROCESS = """
 import sys
 from pathlib import Path
-from cosim.apps.sweep import _case_row, case_id, case_scenario, load_study
+from cosim.apps.sweep import CASE_ROW_COLUMNS, _case_row, case_id, case_scenario, load_study
 from cosim.batch import run_batches
 study = load_study(sys.argv[1])
 scenarios = [case_scenario(study, c) for c in study.cases]
-rows = [_case_row(study, case_id(c), c, r) for c, r in zip(study.cases, run_batches(scenarios, study.controller,
-                                                                                   sys.argv[2]))]
+results = run_batches(scenarios, study.controller, sys.argv[2], columns=CASE_ROW_COLUMNS)
+rows = [_case_row(study, case_id(c), c, r) for c, r in zip(study.cases, results)]
 print(len(rows))
 """  # one process running the study's cases in lockstep batches and reducing them to metrics, as a sweep's worker
 
@@ -311,6 +321,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     """Measure every row in `repeats` interleaved, order-rotated rounds; print medians, spreads and ratios."""
     import dataclasses
 
+    from cosim.apps.sweep import CASE_ROW_COLUMNS
     from cosim.batch import run_batch
     from cosim.master import run
     from cosim.scenario import load_scenario
@@ -346,9 +357,10 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         "(c) controller step alone": _timed(_controller_alone(steps)),
         "(c2) the same controller on NumPy arrays": _timed(_numpy_controller_alone(steps)),
         "(d) loop over the CasADi ODE Function": keep("casadi", _casadi_loop(steps)),
-        "(e) compiled lower bound (the closed loop as one generated function, looped in C)": lambda: go_compiled()[0],
-        f"(g) batch of {batch_size} runs in lockstep (CS), per run": lambda: _timed(
-            lambda: run_batch(batch, "pid-fnn", fmu_path))() / batch_size,
+        COMPILED_ROW: lambda: go_compiled()[0],
+        BATCH_ROW.format(n=batch_size): lambda: _timed(lambda: run_batch(batch, "pid-fnn", fmu_path))() / batch_size,
+        METRICS_BATCH_ROW: lambda: _timed(
+            lambda: run_batch(batch, "pid-fnn", fmu_path, columns=CASE_ROW_COLUMNS))() / batch_size,
         "(f) plain NumPy loop": lambda: float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True,
                                                              text=True, check=True).stdout.split(",")[-1].split()[0]),
     }
@@ -408,14 +420,18 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
         ratio = paired_ratio(step_times, name, numpy_name)
         line(f"| {name} | {_median(us):.2f} [{min(us):.2f}-{max(us):.2f}] | {ratio[0]:.4f} [{ratio[1]:.4f}-"
              f"{ratio[2]:.4f}] |")
-    batch_name = f"(g) batch of {batch_size} runs in lockstep (CS), per run"
-    compiled_name = "(e) compiled lower bound (the closed loop as one generated function, looped in C)"
-    vs_compiled = paired_ratio(step_times, batch_name, compiled_name)
+    batch_name = BATCH_ROW.format(n=batch_size)
+    vs_compiled = paired_ratio(step_times, batch_name, COMPILED_ROW)
     vs_single = paired_ratio(step_times, "(b) CS master, fmi2DoStep", batch_name)
+
+    def vs(a, b):
+        r = paired_ratio(step_times, a, b)
+        return f"{r[0]:.2f} x [{r[1]:.2f}-{r[2]:.2f}]"
+
     line()
-    line(f"batch per run-step: {vs_compiled[0]:.2f} x the compiled lower bound [{vs_compiled[1]:.2f}-"
-         f"{vs_compiled[2]:.2f}]; throughput {vs_single[0]:.1f} x a single CS run's [{vs_single[1]:.1f}-"
-         f"{vs_single[2]:.1f}]")
+    line(f"batch per run-step: {vs(batch_name, COMPILED_ROW)} the compiled lower bound with every column kept (g), "
+         f"{vs(METRICS_BATCH_ROW, COMPILED_ROW)} keeping a sweep's columns (g2); throughput "
+         f"{vs_single[0]:.1f} x a single CS run's [{vs_single[1]:.1f}-{vs_single[2]:.1f}]")
     line()
     line("| whole process | seconds | ratio, paired per round |")
     line("| --- | --- | --- |")
