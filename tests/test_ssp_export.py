@@ -2,7 +2,6 @@
 schemas, and run by three engines that are not ours (Vico's ecos, libcosim, FMPy's SSP master), each of
 whose omega equals our master's under the engine's own coupling."""
 
-import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import replace
 

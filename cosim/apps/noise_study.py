@@ -159,21 +159,26 @@ def compare_runs(pid_runs, fnn_runs, spans) -> dict:
     return table
 
 
+def study_workers(workers: int | None = None) -> int:
+    """The processes a noise study runs its batches in: `workers`, by default one per core, at most 4."""
+    import os
+
+    return workers if workers else min(4, os.cpu_count() or 1)
+
+
 def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, progress=None,
-                workers: int | None = None, stop_requested=lambda: False, snr_levels=None) -> dict:
+                workers: int | None = None, stop_requested=lambda: False, snr_levels=None, pool=None) -> dict:
     """Run every cell; return its per-run rows, its comparisons and the dead zones used.
 
     snr_levels: the SNRs [dB] to run every cell at (default: the scenario's own).
     progress: `progress(stage)` -> a `report(done, total)` for the stage's runs ("PID", "PID + FNN"),
     e.g. `lambda stage: apps.progress.progress_callback(stage, "run")`.
     workers: processes for the batches (default: one per core, at most 4); 1 runs in this process.
+    pool: the caller's process pool (`processes.spawn_pool`) to run the batches in instead, left running.
     stop_requested: polled between batches (and every second while waiting for one); when true, the study
     stops its workers and raises KeyboardInterrupt.
     """
-    import os
-
-    if workers is None:
-        workers = min(4, os.cpu_count() or 1)
+    workers = study_workers(workers)
     base = scenario if scenario is not None else load_scenario("noisy")
     levels = [float(v) for v in snr_levels] if snr_levels else [base.snr_db]
     seed_list = list(range(seeds))
@@ -186,7 +191,9 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
 
     from .processes import spawn_pool, stop_pool
 
-    pool = spawn_pool(workers) if workers > 1 else None  # one pool for both stages: its workers start once
+    own_pool = pool is None and workers > 1
+    if own_pool:
+        pool = spawn_pool(workers)  # one pool for both stages: its workers start once
     try:
         pid = _run_all([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
                         for s in seed_list], "pid", fmu_path, report("PID"), pool, stop_requested)
@@ -198,10 +205,10 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
                         for cell in conventional for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path,
                        report("PID + FNN"), pool, stop_requested)
     except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
-        if pool is not None:
+        if own_pool:
             stop_pool(pool)
         raise
-    if pool is not None:
+    if own_pool:
         pool.shutdown()
     rows, cells = [], []
     for cell in conventional:

@@ -157,12 +157,16 @@ def noise_over_seeds(fmu_path, profile: str = "paper", seeds: int = NOISE_SEEDS)
 
 
 def _runs(out, fmu_path, mode, profile, progress, stop_requested):
-    """The eight runs (CSV + sidecar each) and metrics.csv."""
+    """The eight runs (CSV + sidecar each) and metrics.csv; the controller compiled where a C compiler is found,
+    as `spherebot simulate` steps it (the same rows as the Python controller's, to the bit)."""
+    from fmu.cache import compiler_found
+
+    compiled = compiler_found()
     results, metrics, takeover = {}, {}, {}
     for scenario_name, kind in PAPER_RUNS:
         progress.describe(f"{scenario_name} {kind}")
         scenario = _profiled(load_scenario(scenario_name), profile)
-        result = run(scenario, kind, fmu_path, mode, stop_requested=stop_requested)
+        result = run(scenario, kind, fmu_path, mode, stop_requested=stop_requested, compiled_controller=compiled)
         write_run(out / f"{scenario_name}_{kind}.csv", result, fmu_path)
         if result.interrupted:  # its rows so far are written, marked interrupted in the sidecar
             raise KeyboardInterrupt
@@ -227,8 +231,6 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         if pool is not None:
             stop_pool(pool)
         raise
-    if pool is not None:
-        pool.shutdown()
     atomic_write(out / "noisy_seeds_metrics.csv", table_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
                                                               noise["rows"]))
     nominal = load_scenario("nominal")
@@ -237,13 +239,20 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     study_section = None
     if noise_study:
         from .noise_study import noise_study as run_noise_study
-        from .noise_study import write_noise_study
+        from .noise_study import study_workers, write_noise_study
 
-        study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
-                                progress=lambda stage: progress_callback(f"noise study, {stage}", "run", stream),
-                                workers=workers,
-                                stop_requested=stop_requested)
+        shared = pool if pool is not None and study_workers(workers) == 2 else None  # its two processes run on
+        try:
+            study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
+                                    progress=lambda stage: progress_callback(f"noise study, {stage}", "run", stream),
+                                    workers=workers, stop_requested=stop_requested, pool=shared)
+        except BaseException:
+            if pool is not None:
+                stop_pool(pool)
+            raise
         study_section = write_noise_study(study, out)["section"]
+    if pool is not None:
+        pool.shutdown()
     atomic_write(out / "report.md", _report(claims, metrics, paper_figures, figures, results, mode, profile, noise,
                                             study_section).encode())
     return {"claims": claims, "metrics": metrics, "results": results, "noise": noise}
