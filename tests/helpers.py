@@ -97,9 +97,17 @@ def initialized_slave(path, instance_name: str, values: dict, keep: list):
     return fmu, vr
 
 
-def case_files(folder) -> list:
-    """The case files a sweep has finished in `folder`: not the staged `.<id>.json.*.partial.json` beside them,
-    which a glob for *.json also finds while a chunk writes."""
+def done_rows(folder) -> list[dict]:
+    """The metrics rows of the cases a sweep has finished in `folder` (its cases/): every line of every case
+    file, each file whole (a torn one raises), not the staged `.<name>.json.*.partial.json` beside them, which a
+    glob for *.json also finds while a chunk writes."""
+    import json
     from pathlib import Path
 
-    return sorted(p for p in Path(folder).glob("*.json") if not p.name.startswith("."))
+    rows = []
+    for path in sorted(Path(folder).glob("*.json")):
+        if not path.name.startswith("."):
+            rows += [json.loads(line) for line in path.read_text().splitlines()]
+    return rows
+
+

@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tests.helpers import case_files, short_scenario
+from tests.helpers import done_rows, short_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = """
@@ -158,7 +158,7 @@ def start_sweep(client_dir, *args) -> subprocess.Popen:
 
 def wait_for_cases(client_dir, n: int, seconds: float = 300) -> None:
     deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline and len(case_files(client_dir / "res" / "cases")) < n:
+    while time.monotonic() < deadline and len(done_rows(client_dir / "res" / "cases")) < n:
         time.sleep(0.1)
 
 
@@ -178,8 +178,8 @@ def assert_every_case_in_the_client(client_dir, runs=False):
     frame = pd.read_csv(client_dir / "res" / "metrics.csv")
     n = _cases(client_dir)
     assert len(frame) == n == frame["case"].nunique() and frame["complete"].all()
-    cases = case_files(client_dir / "res" / "cases")
-    assert len(cases) == n and all(json.loads(p.read_text())["complete"] for p in cases)
+    cases = done_rows(client_dir / "res" / "cases")
+    assert len(cases) == n and all(row["complete"] for row in cases)
     if runs:
         assert len(list((client_dir / "res" / "runs").glob("*.csv"))) == n
         meta = json.loads(next((client_dir / "res" / "runs").glob("*.json")).read_text())
@@ -255,7 +255,7 @@ def test_a_worker_without_the_package_is_named_before_any_case_runs(tmp_path, cl
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "worker" in lines[0] and "cannot run spherebot-cosim" in lines[0], done.stderr
     assert not (client_dir / "res" / "metrics.csv").exists()
-    assert not case_files(client_dir / "res" / "cases") if (client_dir / "res").exists() else True
+    assert not done_rows(client_dir / "res" / "cases") if (client_dir / "res").exists() else True
 
 
 def test_a_scheduler_that_goes_away_ends_the_sweep_and_a_rerun_resumes(tmp_path, client_dir):
@@ -268,7 +268,7 @@ def test_a_scheduler_that_goes_away_ends_the_sweep_and_a_rerun_resumes(tmp_path,
         _, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, err
     assert "scheduler went away" in err and "Traceback" not in err, err
-    kept = len(case_files(client_dir / "res" / "cases"))
+    kept = len(done_rows(client_dir / "res" / "cases"))
     assert 2 <= kept < _cases(client_dir)
     (tmp_path / "again").mkdir()
     with running(tmp_path / "again", client_dir) as cluster:

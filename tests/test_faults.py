@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
-from tests.helpers import case_files
+from tests.helpers import done_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 LONG = """
@@ -125,13 +125,24 @@ def test_a_failing_sweep_case_is_recorded_and_the_rest_finish(fmu_path, tmp_path
     (tmp_path / "out" / "cases").mkdir(parents=True)
     fmu_bytes = open(fmu_path, "rb").read()
     outcomes = [o for c in study.cases for o in sweep.run_case(study, c, fmu_bytes, str(fmu_path), False)]
-    rows = [sweep._store(tmp_path / "out", o) for o in outcomes]  # what the client does with each answer
+    rows = sweep._store(tmp_path / "out", outcomes)  # what the client does with a chunk's answer
     assert [bool(r.get("failed")) for r in rows] == [False, True, False]
     assert rows[1]["error"] == "RuntimeError: a defect in this case"
-    stored = json.loads((tmp_path / "out" / "cases" / f"{rows[1]['case']}.json").read_text())
-    assert stored["failed"] and stored["error"] == rows[1]["error"]
-    (tmp_path / "out" / "cases" / "foreign.json").write_text("not json at all")  # a foreign file: ignored, not fatal
-    assert not sweep._readable_case(tmp_path / "out" / "cases" / "foreign.json")
+    cases = tmp_path / "out" / "cases"
+    stored = sweep.stored_rows(tmp_path / "out")
+    assert list(stored) == sorted(r["case"] for r in rows) and len(list(cases.glob("*.json"))) == 1
+    assert stored[rows[1]["case"]]["failed"] and stored[rows[1]["case"]]["error"] == rows[1]["error"]
+    # what a rerun counts as done: a file a case, as earlier sweeps wrote, still counts; a foreign file, a torn
+    # chunk file or one renamed away from its cases' digest does not (its cases run again), and none is fatal
+    (cases / "foreign.json").write_text("not json at all")
+    (cases / f"{rows[0]['case']}.json").write_text(json.dumps(rows[0]) + "\n")
+    chunk = next(cases.glob("chunk-*.json"))
+    whole = chunk.read_text()
+    chunk.write_text(whole[:len(whole) // 2])
+    assert list(sweep.stored_rows(tmp_path / "out")) == [rows[0]["case"]]
+    chunk.unlink()
+    (cases / "chunk-000000000000.json").write_text(whole)
+    assert list(sweep.stored_rows(tmp_path / "out")) == [rows[0]["case"]]
 
 
 def test_ctrl_c_reaches_a_run_with_long_steps(fmu_path, tmp_path):
@@ -209,7 +220,7 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
     args = {"sweep": ["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--workers", "2", "--chunk", "2"],
             "study noise": ["study", "noise", "--seeds", "32", "--workers", "2", "--out", str(out)],
             "reproduce": ["reproduce", "--out", str(out), "--noise-study"]}[command]  # a minute: still running
-    busy = {"sweep": lambda: len(case_files(out / "cases")) >= 1,  # the workers are up and busy
+    busy = {"sweep": lambda: len(done_rows(out / "cases")) >= 1,  # the workers are up and busy
             "study noise": lambda: False, "reproduce": lambda: (out / "nominal_pd.json").exists()}[command]
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", *args, "--fmu", str(fmu_path)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)

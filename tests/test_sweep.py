@@ -13,7 +13,7 @@ import pytest
 from cosim.cli import main
 from cosim.errors import ConfigurationError
 from cosim.apps.sweep import load_study
-from tests.helpers import case_files, short_scenario
+from tests.helpers import done_rows, short_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = """
@@ -81,15 +81,16 @@ def test_sweep_on_a_local_cluster_resumes(study_dir, fmu_path):
     # the learning rate matters, and the rows say so
     by_rate = frame.groupby("controller.learning_rate")["iae"].mean()
     assert by_rate[100.0] < by_rate[10.0]
-    # resume: remove two cases; only they run again, and the others' files are untouched
+    # resume: remove two case files; only their cases run again, and the other files are untouched
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
+    assert len(stamps) == 8  # eight chunks of one case (four tasks a worker): a file a chunk
     removed = sorted(stamps)[:2]
     for name in removed:
         (out / "cases" / name).unlink()
     assert main(args) == 0
     after = {p.name: p.stat().st_mtime_ns for p in (out / "cases").glob("*.json")}
-    assert set(after) == set(stamps)
     assert all(after[n] == stamps[n] for n in stamps if n not in removed)
+    assert sorted(r["case"] for r in done_rows(out / "cases")) == sorted(frame["case"])
     assert len(pd.read_csv(out / "metrics.csv")) == 8
 
 
@@ -114,16 +115,14 @@ def test_an_interrupted_sweep_keeps_what_is_done(study_dir, fmu_path):
                             stderr=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(case_files(out / "cases")) < 2:
+    while time.monotonic() < deadline and len(done_rows(out / "cases")) < 2:
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "resume" in err and "Traceback" not in err
-    done = case_files(out / "cases")
+    done = done_rows(out / "cases")  # every case file whole
     assert 2 <= len(done) < 40
-    for path in done:
-        json.loads(path.read_text())  # every case file is whole
     assert len(pd.read_csv(out / "metrics.csv")) == len(done)
 
 
@@ -140,6 +139,25 @@ def test_chunks_keep_alike_controller_choices_together(study_dir):
     assert sorted(len(c) for c in chunks) == [4, 4]
     for part in chunks:
         assert len({flags_of(case_scenario(study, c).controller_config(study.controller)) for c in part}) == 1
+
+
+def test_chunks_hold_cases_of_one_lockstep_key(study_dir):
+    """plan_chunks computes a key once per distinct step, damping and controller settings: each chunk's cases
+    still have one key each (computed case by case), and a case that cannot join a batch runs alone."""
+    from cosim.apps.sweep import lockstep_key, plan_chunks
+
+    (study_dir / "damped.toml").write_text(short_scenario(0.5) + "[damping]\nsteps = [[0.003, 0.4]]\n")
+    (study_dir / "mixed.toml").write_text(STUDY.replace('"short.toml"', '"damped.toml"').replace(
+        '"plant.zeta" = [0.2, 0.5]', '"simulation.step" = [0.001, 0.002]'))
+    study = load_study(study_dir / "mixed.toml")
+    chunks = plan_chunks(study, study.cases, workers=1, chunk=64)
+    assert sorted(json.dumps(c, sort_keys=True) for part in chunks for c in part) == sorted(
+        json.dumps(c, sort_keys=True) for c in study.cases)
+    for part in chunks:
+        keys = {lockstep_key(study, c) for c in part}
+        assert len(keys) == 1 and (None not in keys or len(part) == 1)
+    # the damping change at 3 ms is off the 2 ms grid: those 4 cases run alone, the 4 at 1 ms together
+    assert sorted(len(part) for part in chunks) == [1, 1, 1, 1, 4]
 
 
 def test_chunked_results_equal_single_runs(study_dir, fmu_path):
@@ -174,7 +192,7 @@ def test_a_killed_worker_loses_no_case(study_dir, fmu_path):
                              str(out), "--workers", "2", "--chunk", "2", "--fmu", str(fmu_path)], cwd=ROOT,
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(case_files(out / "cases")) < 4:
+    while time.monotonic() < deadline and len(done_rows(out / "cases")) < 4:
         time.sleep(0.1)
     def command_line(process):  # a short-lived child (a compiler, a probe) may be gone by the time it is read
         try:

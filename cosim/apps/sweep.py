@@ -18,10 +18,10 @@ A study file:
     "plant.I_p" = { uniform = [0.004, 0.02] }
 
 Fields are "section.key" of a scenario file ([simulation], [plant], [initial], [noise],
-[controller]); every case is validated like a scenario file. Each case runs as one Dask
-task on its own FMU instance and leaves `cases/<id>.json` (atomically) in the output
-folder, so a study that is interrupted or fails half-way resumes where it stopped: cases
-already done are skipped. The metrics table (`metrics.csv`, `metrics.parquet`) is
+[controller]); every case is validated like a scenario file. Cases run in lockstep chunks,
+one Dask task each; each chunk leaves `cases/chunk-<digest>.json` (atomically, a metrics row
+per case a line) in the output folder, so a study that is interrupted or fails half-way
+resumes where it stopped: cases already done are skipped. The metrics table (`metrics.csv`, `metrics.parquet`) is
 assembled from the case files at the end, plus `figure.png` for a one- or two-axis grid.
 """
 
@@ -293,24 +293,60 @@ def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, fmu_label: str,
     return outcomes
 
 
-def _store(out: Path, outcome: dict) -> dict:
-    """On the client: a case's run files (with --save-runs), then its case file, each atomically; the case file
-    last, so a case counted done has everything it should."""
+def chunk_name(case_ids) -> str:
+    """The case file of a chunk of cases: chunk-<digest of their ids, in order>."""
+    return f"chunk-{case_id({'cases': list(case_ids)})}"
+
+
+def _store(out: Path, outcomes: list[dict]) -> list[dict]:
+    """On the client, for one chunk's answer: each case's run files (with --save-runs), then the chunk's rows as
+    one case file, cases/<chunk_name>.json, one JSON row a line: every file atomically, the case file last, so
+    a case counted done has everything it should (one write and one fsync a chunk, not a case)."""
     from ..results import atomic_write, sidecar_path
 
-    row = outcome["row"]
-    if "run" in outcome:
-        csv, meta = outcome["run"]
-        target = out / "runs" / f"{row['case']}.csv"
-        target.parent.mkdir(exist_ok=True)
-        atomic_write(target, csv)
-        atomic_write(sidecar_path(target), meta)
-    atomic_write(out / "cases" / f"{row['case']}.json", (json.dumps(row, allow_nan=True) + "\n").encode())
-    return row
+    rows = [outcome["row"] for outcome in outcomes]
+    for outcome in outcomes:
+        if "run" in outcome:
+            csv, meta = outcome["run"]
+            target = out / "runs" / f"{outcome['row']['case']}.csv"
+            target.parent.mkdir(exist_ok=True)
+            atomic_write(target, csv)
+            atomic_write(sidecar_path(target), meta)
+    if rows:
+        atomic_write(out / "cases" / f"{chunk_name(r['case'] for r in rows)}.json",
+                     "".join(json.dumps(r, allow_nan=True) + "\n" for r in rows).encode())
+    return rows
+
+
+def _case_file_rows(path: Path) -> list[dict] | None:
+    """The rows of a whole case file: one JSON row a line, named after its cases (chunk_name of their ids, or
+    the one case's id, as sweeps wrote a file a case before); None for a foreign or torn file, whose cases
+    run again."""
+    try:
+        rows = [json.loads(line) for line in path.read_text().splitlines()]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if not rows or not all(isinstance(r, dict) and isinstance(r.get("case"), str) for r in rows):
+        return None
+    ids = [r["case"] for r in rows]
+    return rows if path.stem == chunk_name(ids) or [path.stem] == ids else None
+
+
+def stored_rows(out) -> dict[str, dict]:
+    """case id -> its metrics row, from every whole case file in out/cases (sorted by case id)."""
+    found = {}
+    for path in sorted((Path(out) / "cases").glob("*.json")):
+        for row in _case_file_rows(path) or ():
+            found[row["case"]] = row
+    return dict(sorted(found.items()))
+
+
+LOCKSTEP_SECTIONS = ("simulation", "damping", "controller")  # the scenario sections lockstep_key reads
 
 
 def lockstep_key(study: Study, overrides: dict):
-    """Cases with equal keys can run in one batch (run_batch's constraints); None: run alone."""
+    """Cases with equal keys can run in one batch (run_batch's constraints); None: run alone. It reads the
+    case's step, stop time, damping changes and controller settings only (LOCKSTEP_SECTIONS)."""
     if study.mode != "cs":
         return None
     s = case_scenario(study, overrides)
@@ -336,8 +372,12 @@ def plan_chunks(study: Study, cases: list[dict], workers: int, chunk: int | None
     size bounds neither a worker's memory nor the client's); with --save-runs at most MAX_CHUNK_WITH_RUNS cases."""
     groups: dict = {}
     alone = []
+    keys: dict = {}  # cases alike in LOCKSTEP_SECTIONS (say, differing in noise.seed only) share one key
     for c in cases:
-        key = lockstep_key(study, c)
+        alike = json.dumps(sorted((k, v) for k, v in c.items() if k.split(".", 1)[0] in LOCKSTEP_SECTIONS))
+        if alike not in keys:
+            keys[alike] = lockstep_key(study, c)
+        key = keys[alike]
         (alone.append([c]) if key is None else groups.setdefault(key, []).append(c))
     size = chunk or max(1, min(MAX_CHUNK, math.ceil(len(cases) / (max(1, workers) * TASKS_PER_WORKER))))
     if save_runs:
@@ -456,7 +496,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     """Run every case not done yet on Dask, in lockstep chunks; then write metrics.csv, metrics.parquet, figure.png.
 
     The client owns every output: workers get the study as data and the FMU as bytes, and send back each
-    chunk's rows (and runs, with `save_runs`); the client writes DIR/cases/<id>.json as each chunk arrives,
+    chunk's rows (and runs, with `save_runs`); the client writes DIR/cases/chunk-<digest>.json as each arrives,
     so a worker needs no view of the client's files and a rerun resumes by case id.
     """
     import sys
@@ -470,7 +510,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
 
     stream = stream or sys.stderr
     out = Path(out_dir)
-    done = {p.stem for p in (out / "cases").glob("*.json") if _readable_case(p)}
+    done = stored_rows(out)
     todo = [c for c in study.cases if case_id(c) not in done]
     summary = f"{len(study.cases)} cases, {len(study.cases) - len(todo)} already done, {len(todo)} to run"
     if not todo:
@@ -503,7 +543,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             label = str(fmu_path)
             futures = []
             for part in chunks:
-                key = f"chunk-{case_id({'cases': [case_id(c) for c in part]})}"
+                key = chunk_name(case_id(c) for c in part)
                 task = run_case if len(part) == 1 and lockstep_key(study, part[0]) is None else run_chunk
                 arguments = (light, part[0] if task is run_case else part, shared, label, save_runs)
                 futures.append(client.submit(task, *arguments, key=key, pure=False))
@@ -511,7 +551,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
                 try:
                     for future, outcomes in clusters.results(futures):
                         future.release()  # the chunk's answer is written: let the cluster forget it
-                        rows = [_store(out, outcome) for outcome in outcomes]
+                        rows = _store(out, outcomes)
                         progress.update(len(rows), failed=sum(bool(r.get("failed")) for r in rows))
                 except KeyboardInterrupt:
                     interrupted = True
@@ -526,9 +566,8 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             finally:
                 quiet.close()
     (out / "cases").mkdir(parents=True, exist_ok=True)
-    rows = [json.loads(p.read_text()) for p in sorted((out / "cases").glob("*.json")) if _readable_case(p)]
     wanted = {case_id(c) for c in study.cases}
-    rows = [r for r in rows if r["case"] in wanted]
+    rows = [r for identifier, r in stored_rows(out).items() if identifier in wanted]
     frame = pd.DataFrame(rows)
     atomic_write(out / "metrics.csv", frame.to_csv(index=False).encode())
     with atomic_path(out / "metrics.parquet") as staged:
@@ -559,15 +598,6 @@ def _shut_down(client, cluster) -> None:
     client.close()
     if cluster is not None:
         cluster.close()
-
-
-def _readable_case(path: Path) -> bool:
-    """A case file that is whole JSON with its id: anything else (a foreign or torn file) is run again."""
-    try:
-        row = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return False
-    return isinstance(row, dict) and row.get("case") == path.stem
 
 
 def add_arguments(parser) -> None:

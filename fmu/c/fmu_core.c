@@ -127,7 +127,7 @@ static int core_enter(const Instance *inst, const char *function, int allowed, i
                   (unsigned)inst->s.machine_state);
         return ST_ERROR;
     }
-    core_log(inst, ST_OK, "logCalls", "%s", function);
+    if (inst->logging_on) core_log(inst, ST_OK, "logCalls", "%s", function); /* no variadic call per step */
     return ST_OK;
 }
 
