@@ -16,6 +16,7 @@ the sampling grid; Co-Simulation only.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import shutil
 import time as _time
@@ -34,7 +35,7 @@ from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_plant_fmu
 from .scenario import Scenario
 
-__all__ = ["BATCH_RUNS", "run_batch", "run_batches"]
+__all__ = ["BATCH_RUNS", "run_batch", "run_batches", "unpacked_plant"]
 
 BATCH_RUNS = 64  # runs held at once by `run_batches`: about 1.7 MB of samples each for 15 s at 1 ms
 _STAGES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
@@ -103,7 +104,7 @@ def _check_lockstep(scenarios):
                                          "allowed in a batch: multiples of step (run it alone instead)")
 
 
-def _signal_powers(scenarios, kind, fmu_path) -> list[float | None]:
+def _signal_powers(scenarios, kind, fmu_path, unpacked) -> list[float | None]:
     """For runs whose SNR is taken against the noise-free signal: that signal's power, from one batch of
     the distinct noise-free scenarios (None for the others)."""
     import json
@@ -116,13 +117,26 @@ def _signal_powers(scenarios, kind, fmu_path) -> list[float | None]:
     for s, key in zip(scenarios, keys):
         if key is not None:
             quiet.setdefault(key, s.without_noise())
-    quiet_runs = run_batch(list(quiet.values()), kind, fmu_path, columns=("omega", "tau"))  # what signal_power reads
+    quiet_runs = run_batch(list(quiet.values()), kind, fmu_path, columns=("omega", "tau"),  # what signal_power reads
+                           unpacked=unpacked)
     powers = dict(zip(quiet, map(signal_power, quiet_runs)))
     return [powers[key] if key is not None else None for key in keys]
 
 
+@contextlib.contextmanager
+def unpacked_plant(fmu_path):
+    """The plant FMU read, checked and unpacked once, for many batches to share: ``with unpacked_plant(path) as u:
+    run_batch(..., unpacked=u)``; its folder is removed at the end. (A copy outside the build cache is also
+    tried in a child process, 36 ms a check.)"""
+    unpacked = check_plant_fmu(fmu_path, "cs")
+    try:
+        yield unpacked
+    finally:
+        shutil.rmtree(unpacked[1], ignore_errors=True)
+
+
 def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
-              columns: tuple[str, ...] | None = None) -> list[RunResult]:
+              columns: tuple[str, ...] | None = None, unpacked=None) -> list[RunResult]:
     """Run every scenario with the same controller kind and network shape, in lockstep (Co-Simulation).
 
     Each result is what ``run(scenario, kind, fmu_path, "cs")`` gives, bit for bit: the loop is compiled
@@ -130,6 +144,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
     that diverges or whose FMI call fails ends alone (`diverged`, or `failed` with the call named);
     the others go on. With `columns`, the results hold only those of their columns (time and reference
     always): a caller that reduces each run to a few measures keeps a fraction of the samples in memory.
+    `unpacked`: the FMU as `unpacked_plant` gives it, shared with other batches (default: checked here).
     """
     if not scenarios:
         return []
@@ -138,19 +153,27 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
         raise ValueError(f"run_batch: unknown columns {sorted(unknown)}; allowed: {_LOGS + STATE_COLUMNS}")
     kept = set(_LOGS + STATE_COLUMNS) if columns is None else set(columns)
     started = _time.perf_counter()
-    n = len(scenarios)
     configs = [s.controller_config(kind) for s in scenarios]
     shape = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
     if len(shape) > 1:
         raise ConfigurationError(f"a batch needs one network shape (n_error_sets x n_error_rate_sets) for all runs; "
                                  f"these have {', '.join(f'{a}x{b}' for a, b in sorted(shape))}")
-    (n_a, n_b), = shape
+    if unpacked is not None:
+        return _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, started)
+    with unpacked_plant(fmu_path) as own:  # read, checked and unpacked once; every instance loads the same library
+        return _run_batch(scenarios, kind, fmu_path, progress, kept, configs, own, started)
+
+
+def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, started) -> list[RunResult]:
+    """run_batch's work, on checked scenarios and an unpacked FMU."""
+    n = len(scenarios)
+    (n_a, n_b), = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
     h, n_steps = scenarios[0].step, scenarios[0].steps
     stride = n_steps + 1
     reference = np.empty((n, stride))
     for i, s in enumerate(scenarios):
         reference[i] = reference_samples(s.reference, h, n_steps)
-    powers = _signal_powers(scenarios, kind, fmu_path)
+    powers = _signal_powers(scenarios, kind, fmu_path, unpacked)
     sigmas = [noise_std(s, powers[i]) for i, s in enumerate(scenarios)]
     noise = np.zeros((n, stride))
     noise_kind = np.zeros(n, dtype=np.uint8)
@@ -175,7 +198,6 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
     closed_loop = closed_loop_library(n_a, n_b, choices.pop() if len(choices) == 1 else None)
 
     plants = []
-    unpacked = check_plant_fmu(fmu_path, "cs")  # read, checked and unpacked once; every instance loads the same library
     try:
         for s in scenarios:
             plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=plants[0] if plants else None)
@@ -220,7 +242,6 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
     finally:
         for plant in reversed(plants):  # the first, whose function table the others use, last
             plant.close()
-        shutil.rmtree(unpacked[1], ignore_errors=True)
     wall = _time.perf_counter() - started
     layout = state_layout(n_a, n_b)["max_abs_tau_rate"].start
     results = []
@@ -256,5 +277,8 @@ def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS, columns:
     """`run_batch` over any number of scenarios, `size` at a time: yields each result in order, and holds at most
     one batch's samples (a caller that reduces each result to metrics needs memory for `size` runs, not all)."""
     scenarios = list(scenarios)
-    for start in range(0, len(scenarios), size):
-        yield from run_batch(scenarios[start:start + size], kind, fmu_path, columns=columns)
+    if not scenarios:
+        return
+    with unpacked_plant(fmu_path) as unpacked:
+        for start in range(0, len(scenarios), size):
+            yield from run_batch(scenarios[start:start + size], kind, fmu_path, columns=columns, unpacked=unpacked)
