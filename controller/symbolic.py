@@ -160,7 +160,6 @@ def step_function(n_a: int = 3, n_b: int = 3, name: str = "controller_step", fla
             new_f.append(f[index] - step_a * b)
             index += 1
 
-
     def adapt_sets(centres, widths, x, x_dot):
         floor = s["sigma_floor"]
         floor_sq = floor * floor

@@ -241,7 +241,8 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         from .noise_study import noise_study as run_noise_study
         from .noise_study import study_workers, write_noise_study
 
-        shared = pool if pool is not None and study_workers(workers) == 2 else None  # its two processes run on
+        # the running two-process pool serves the study too, where the study would start two processes itself
+        shared = pool if pool is not None and study_workers(workers) == 2 else None
         try:
             study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
                                     progress=lambda stage: progress_callback(f"noise study, {stage}", "run", stream),

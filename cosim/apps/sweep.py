@@ -21,8 +21,9 @@ Fields are "section.key" of a scenario file ([simulation], [plant], [initial], [
 [controller]); every case is validated like a scenario file. Cases run in lockstep chunks,
 one Dask task each; each chunk leaves `cases/chunk-<digest>.json` (atomically, a metrics row
 per case a line) in the output folder, so a study that is interrupted or fails half-way
-resumes where it stopped: cases already done are skipped. The metrics table (`metrics.csv`, `metrics.parquet`) is
-assembled from the case files at the end, plus `figure.png` for a one- or two-axis grid.
+resumes where it stopped: cases already done are skipped. The metrics table (`metrics.csv`,
+`metrics.parquet`) is assembled from the case files at the end, plus `figure.png` for a one-
+or two-axis grid.
 """
 
 from __future__ import annotations
