@@ -12,7 +12,7 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["shared_subexpressions", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
+__all__ = ["shared_subexpressions", "checked_derivatives", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
 
 _MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
                  "flag": "MINIMUM_FLAG", "built": "MINIMUM_BUILT"}
@@ -27,10 +27,29 @@ def shared_subexpressions(function: ca.Function) -> ca.Function:
                        {"cse": True})
 
 
+def checked_derivatives(functions: dict) -> ca.Function:
+    """model_ode_checked(x, u, p) -> (dx, validity): a continuous model's derivatives and its validity from one
+    evaluation, for the first stage of a Co-Simulation step, whose state is checked anyway (the plant's det M
+    takes the same sin and cos of its angle as its ODE). Each output is the same expression as in model_ode
+    and model_validity, so the same doubles."""
+    ode, validity = functions["model_ode"], functions["model_validity"]
+    x, u, p = (ca.SX.sym(name, ode.size1_in(k)) for k, name in enumerate(("x", "u", "p")))
+    return ca.Function("model_ode_checked", [x, u, p], [ode(x, u, p), validity(x, p)], ["x", "u", "p"],
+                       ["dx", "validity"])
+
+
+def _generated_functions(model) -> dict[str, ca.Function]:
+    """Every function model_functions.c holds: the model's own and, for a continuous model, model_ode_checked."""
+    functions = model.function_set()
+    if model.discrete:
+        return functions
+    return {**functions, "model_ode_checked": checked_derivatives(functions)}
+
+
 def generate_model_functions(directory, model) -> list[str]:
     """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator; return the file names."""
     gen = ca.CodeGenerator("model_functions.c", {"with_header": True})
-    for f in model.function_set().values():
+    for f in _generated_functions(model).values():
         gen.add(shared_subexpressions(f))
     gen.generate(f"{Path(directory)}{os.sep}")  # the prefix: no change of the process's directory
     return ["model_functions.c", "model_functions.h"]
@@ -75,7 +94,7 @@ def _c_double(value: float) -> str:
 
 def generate_config_header(guid: str, model) -> str:
     """model_config.h: sizes, the GUID, start values and per-variable tables, from the variable table."""
-    fns = model.function_set()
+    fns = _generated_functions(model)
     sizes = {name: max(getattr(f, name)() for f in fns.values()) for name in ("sz_arg", "sz_res", "sz_iw", "sz_w")}
     variables, states = model.variables, model.of("state")
     start_x = [0.0] * model.n_states

@@ -339,3 +339,37 @@ def test_error_controlled_co_simulation_meets_its_tolerance(fmu_path, eom):
     coarse_error = np.max(np.abs(coarse["theta_dot"] - reference))
     assert adaptive_error <= 1e-7
     assert coarse_error > 10 * adaptive_error  # fixed RK4 at the same first step is much worse
+
+
+def test_the_checked_first_stage_computes_the_ode_and_validity_doubles(tmp_path):
+    """A Co-Simulation step's first stage calls model_ode_checked, generated from model_ode and model_validity
+    (the derivatives and det M from one evaluation): compiled as the FMU compiles it, it returns the two
+    functions' doubles, bit for bit, at random states, inputs and parameters."""
+    from fmu.cache import compile_shared
+    from fmu.codegen import generate_model_functions
+    from fmu.plant import PLANT
+    from fmu.variables import PHYSICAL_PARAMETERS
+
+    generate_model_functions(tmp_path, PLANT)
+    library = tmp_path / "model_functions.so"
+    flags = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")  # the FMU's optimization and contraction flags
+    compile_shared(tmp_path / "model_functions.c", library, flags, "the plant's model functions")
+    lib = ctypes.CDLL(str(library))
+    rng = np.random.default_rng(7)
+    nominal = np.array([getattr(RobotParameters(), name) for name in PHYSICAL_PARAMETERS])
+    doubles = ctypes.POINTER(ctypes.c_double)
+
+    def call(name, inputs, sizes):
+        outputs = [np.full(n, np.nan) for n in sizes]
+        arg = (doubles * len(inputs))(*[a.ctypes.data_as(doubles) for a in inputs])
+        res = (doubles * len(outputs))(*[o.ctypes.data_as(doubles) for o in outputs])
+        assert getattr(lib, name)(arg, res, None, None, 0) == 0
+        return outputs
+
+    for _ in range(5000):
+        x = rng.uniform([-20, -20, -60, -60], [20, 20, 60, 60])
+        u = rng.uniform([-10, 0], [10, 3])
+        p = nominal * rng.uniform(0.3, 3.0, len(nominal))
+        dx, validity = call("model_ode_checked", [x, u, p], [4, 1])
+        assert dx.tobytes() == call("model_ode", [x, u, p], [4])[0].tobytes()
+        assert validity.tobytes() == call("model_validity", [x, p], [1])[0].tobytes()

@@ -11,7 +11,8 @@
  * and model_functions.c (CasADi's code generator):
  *   model_ode(x, u, p) -> dx, model_outputs(x, u, p) -> y,
  *   model_jacobian(x, u, p) -> d[dx; y]/d[x; u] (dense, column-major),
- *   model_validity(x, p) -> v (v > 0: the state is physical, e.g. det M > 0).
+ *   model_validity(x, p) -> v (v > 0: the state is physical, e.g. det M > 0),
+ *   model_ode_checked(x, u, p) -> (dx, v), both from one evaluation (generated from the two above).
  * A discrete-time model (MODEL_DISCRETE defined: Co-Simulation only, a sampled controller) has no
  * model_ode or model_jacobian; x is its memory, and instead it supplies
  *   model_initial(p) -> x (the memory at the end of initialization, from the parameters),
@@ -163,16 +164,19 @@ static int all_finite(const double *v, size_t n) {
     return 1;
 }
 
+static int refuse_state(Instance *inst, const char *function, double validity) {
+    LOG_DISCARD(inst, "%s: non-physical state at t = %g: model validity (det M) = %g", function, inst->s.time,
+                validity);
+    return ST_DISCARD;
+}
+
 static int check_validity(Instance *inst, const char *function, const double *x) {
     double validity = 0.0;
     inst->arg[0] = x;
     inst->arg[1] = inst->s.p;
     inst->res[0] = &validity;
-    if (model_validity(inst->arg, inst->res, inst->iw, inst->w, 0) != 0 || !(validity > 0.0)) {
-        LOG_DISCARD(inst, "%s: non-physical state at t = %g: model validity (det M) = %g", function, inst->s.time,
-                    validity);
-        return ST_DISCARD;
-    }
+    if (model_validity(inst->arg, inst->res, inst->iw, inst->w, 0) != 0 || !(validity > 0.0))
+        return refuse_state(inst, function, validity);
     return ST_OK;
 }
 
@@ -190,6 +194,26 @@ static int derivatives_at(Instance *inst, const char *function, const double *x,
     return ST_OK;
 #endif
 }
+
+#ifndef MODEL_DISCRETE
+/* check_validity(x), then derivatives_at(x, u): the same checks and messages, from one evaluation. */
+static int checked_derivatives_at(Instance *inst, const char *function, const double *x, const double *u,
+                                  double *dx) {
+    double validity = 0.0;
+    inst->arg[0] = x;
+    inst->arg[1] = u;
+    inst->arg[2] = inst->s.p;
+    inst->res[0] = dx;
+    inst->res[1] = &validity;
+    if (model_ode_checked(inst->arg, inst->res, inst->iw, inst->w, 0) != 0 || !(validity > 0.0))
+        return refuse_state(inst, function, validity);
+    if (!all_finite(dx, NX)) {
+        LOG_DISCARD(inst, "%s: derivatives are not finite at t = %g", function, inst->s.time);
+        return ST_DISCARD;
+    }
+    return ST_OK;
+}
+#endif
 
 static void mark_dirty(Instance *inst) { inst->dirty_dx = inst->dirty_y = inst->dirty_valid = 1; }
 
@@ -710,8 +734,9 @@ static int rk4_step(Instance *inst, const char *function, double h, double *x, i
     int i, status;
     /* Physical at the step's start (unless already checked); the stages' states are checked
      * for finite derivatives. */
-    if (!checked && (status = check_validity(inst, function, x)) != ST_OK) return status;
-    if ((status = derivatives_at(inst, function, x, inst->s.u, k1)) != ST_OK) return status;
+    status = checked ? derivatives_at(inst, function, x, inst->s.u, k1)
+                     : checked_derivatives_at(inst, function, x, inst->s.u, k1);
+    if (status != ST_OK) return status;
     for (i = 0; i < NX; i++) xt[i] = x[i] + 0.5 * h * k1[i];
     if ((status = derivatives_at(inst, function, xt, inst->s.u, k2)) != ST_OK) return status;
     for (i = 0; i < NX; i++) xt[i] = x[i] + 0.5 * h * k2[i];
