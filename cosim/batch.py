@@ -91,6 +91,13 @@ def closed_loop_library(n_a: int, n_b: int, flags: tuple[bool, ...] | None = Non
     return function
 
 
+def _settings_of(config, known: dict) -> dict:
+    """asdict(config), computed once per distinct configuration in `known`."""
+    if config not in known:
+        known[config] = asdict(config)
+    return known[config]
+
+
 def _check_lockstep(scenarios):
     first = scenarios[0]
     for s in scenarios[1:]:
@@ -123,15 +130,28 @@ def _signal_powers(scenarios, kind, fmu_path, unpacked) -> list[float | None]:
     return [powers[key] if key is not None else None for key in keys]
 
 
+class _UnpackedPlant(tuple):
+    """(model description, folder) of a checked, unpacked plant FMU, as `PlantFMU(unpacked=...)` takes it, and
+    the Co-Simulation instances its batches made: `idle` those a batch handed back, reset (fmi2Reset) for the
+    next (a new instance costs about 0.7 ms, a reset a few microseconds), `opened` all, in the order made."""
+
+    def __new__(cls, unpacked):
+        self = super().__new__(cls, unpacked)
+        self.idle, self.opened = [], []
+        return self
+
+
 @contextlib.contextmanager
 def unpacked_plant(fmu_path):
     """The plant FMU read, checked and unpacked once, for many batches to share: ``with unpacked_plant(path) as u:
-    run_batch(..., unpacked=u)``; its folder is removed at the end. (A copy outside the build cache is also
-    tried in a child process, 36 ms a check.)"""
-    unpacked = check_plant_fmu(fmu_path, "cs")
+    run_batch(..., unpacked=u)``; the batches reuse its instances, reset; at the end they are freed and the
+    folder removed. (A copy outside the build cache is also tried in a child process, 36 ms a check.)"""
+    unpacked = _UnpackedPlant(check_plant_fmu(fmu_path, "cs"))
     try:
         yield unpacked
     finally:
+        for plant in reversed(unpacked.opened):  # the first, whose function table the others use, last
+            plant.close()
         shutil.rmtree(unpacked[1], ignore_errors=True)
 
 
@@ -171,8 +191,12 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
     h, n_steps = scenarios[0].step, scenarios[0].steps
     stride = n_steps + 1
     reference = np.empty((n, stride))
+    sampled = {}  # each distinct schedule sampled once (a batch of seeds has one)
     for i, s in enumerate(scenarios):
-        reference[i] = reference_samples(s.reference, h, n_steps)
+        schedule = tuple(s.reference)
+        if schedule not in sampled:
+            sampled[schedule] = reference_samples(s.reference, h, n_steps)
+        reference[i] = sampled[schedule]
     powers = _signal_powers(scenarios, kind, fmu_path, unpacked)
     sigmas = [noise_std(s, powers[i]) for i, s in enumerate(scenarios)]
     noise = np.zeros((n, stride))
@@ -197,12 +221,11 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
     choices = {flags_of(c) for c in configs}  # one kind and laws for all (the usual batch): a specialized step
     closed_loop = closed_loop_library(n_a, n_b, choices.pop() if len(choices) == 1 else None)
 
-    plants = []
+    plants, handed_back = [], False
     try:
         for s in scenarios:
-            plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=plants[0] if plants else None)
-            plants.append(plant)
-            plant.initialize({**s.plant, **s.initial})
+            plants.append(_instance(fmu_path, unpacked, plants[0] if plants else None))
+            plants[-1].initialize({**s.plant, **s.initial})
         states = np.array([p.states() for p in plants])  # (n, 4), updated in place by the loop
         fmu0 = plants[0]
 
@@ -239,11 +262,13 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
             k = k_end
             if progress is not None:
                 progress(min(k, n_steps) / n_steps)
+        handed_back = _hand_back(plants, ended, unpacked)
     finally:
-        for plant in reversed(plants):  # the first, whose function table the others use, last
-            plant.close()
+        if not handed_back:
+            _close(plants, unpacked)
     wall = _time.perf_counter() - started
     layout = state_layout(n_a, n_b)["max_abs_tau_rate"].start
+    settings = {}  # each distinct configuration's settings once (asdict copies deeply), a copy for each result
     results = []
     for i, s in enumerate(scenarios):
         rows = int(last[i]) + 1
@@ -255,7 +280,8 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
         rate = float(z[i, layout])
         held = rate < configs[i].learning_rate if configs[i].uses_fnn and rows >= 2 else None
         result = RunResult(scenario=s, kind=kind, mode="cs", columns=names, _rows=None, data=data,
-                           controller_settings=asdict(configs[i]), controller_step="compiled", noise_std=sigmas[i],
+                           controller_settings=dict(_settings_of(configs[i], settings)), controller_step="compiled",
+                           noise_std=sigmas[i],
                            noise_signal_power=powers[i], fmu_guid=fmu0.guid, wall_time=wall / n,
                            theorem1_condition_held=held, max_abs_tau_rate=rate)
         if ended[i] == 1:
@@ -271,6 +297,38 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
             result.complete = True
         results.append(result)
     return results
+
+
+def _instance(fmu_path, unpacked, batch_first: PlantFMU | None) -> PlantFMU:
+    """A Co-Simulation instance of the unpacked plant: an idle one reset, else a new one sharing the function
+    table of the first the unpacked plant made (or, of a plain tuple, of the batch's first)."""
+    reusable = getattr(unpacked, "idle", None)
+    if reusable:
+        plant = reusable.pop()
+        plant.reset()
+        return plant
+    made = getattr(unpacked, "opened", None)
+    plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=made[0] if made else batch_first)
+    if made is not None:
+        made.append(plant)
+    return plant
+
+
+def _hand_back(plants, ended, unpacked) -> bool:
+    """Instances whose runs ended without an FMI failure go back to the unpacked plant for its next batch;
+    False where it keeps none (a plain (model description, folder) tuple)."""
+    if not hasattr(unpacked, "idle"):
+        return False
+    unpacked.idle.extend(plant for plant, how in zip(plants, ended) if how != 2)
+    return True
+
+
+def _close(plants, unpacked) -> None:
+    """Free a batch's instances (those an unpacked plant made are freed when it ends)."""
+    kept = set(map(id, getattr(unpacked, "opened", ())))
+    for plant in reversed(plants):  # the first, whose function table the others use, last
+        if id(plant) not in kept:
+            plant.close()
 
 
 def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS, columns: tuple[str, ...] | None = None):

@@ -49,20 +49,26 @@ def segment_metrics(time, reference, omega, start, end, omega_before=0.0) -> dic
     return result
 
 
+def _first(flags: np.ndarray) -> int | None:
+    """Index of the first true flag, None if there is none (argmax stops at the first True)."""
+    k = int(np.argmax(flags))
+    return k if flags[k] else None
+
+
 def _rise_time(t, progress) -> float:
     """From the first crossing of 10 % of the step to the first of 90 % [s]; NaN if 90 % is never reached."""
-    reached10, reached90 = np.flatnonzero(progress >= 0.1), np.flatnonzero(progress >= 0.9)
-    return float(t[reached90[0]] - t[reached10[0]]) if len(reached90) else math.nan
+    reached90 = _first(progress >= 0.9)
+    return float(t[reached90] - t[_first(progress >= 0.1)]) if reached90 is not None else math.nan
 
 
 def _settling_time(t, outside_band) -> float:
     """Time after which the signal stays in its band [s]: 0 if never outside, NaN if outside at the end."""
-    outside = np.flatnonzero(outside_band)
-    if len(outside) == 0:
-        return 0.0
-    if outside[-1] == len(t) - 1:
+    if outside_band[-1]:
         return math.nan
-    return float(t[outside[-1] + 1])
+    last_outside = _first(outside_band[::-1])
+    if last_outside is None:
+        return 0.0
+    return float(t[len(t) - last_outside])
 
 
 def run_metrics(time, reference, omega) -> list[dict[str, float]]:
@@ -78,7 +84,8 @@ def takeover_ratios(result) -> list[float]:
     ends = [t[k] for k in np.flatnonzero(np.diff(reference) != 0)] + [t[-1]]
     ratios = []
     for end in ends:
-        window = (t > end - 1.0) & (t <= end)
+        # the samples with end - 1 < t <= end: a slice of the increasing time
+        window = slice(*np.searchsorted(t, [end - 1.0, end], side="right"))
         rms_n = math.sqrt(float(np.mean(tau_n[window] ** 2)))
         ratios.append(math.sqrt(float(np.mean(tau_c[window] ** 2))) / rms_n if rms_n > 0 else math.inf)
     return ratios
@@ -95,11 +102,21 @@ TAIL_WINDOW = 2.0  # s: the RMS error over each segment's last 2 s
 
 def moving_average(values: np.ndarray, samples: int) -> np.ndarray:
     """Centred mean over `samples` points, the window cut to the array at its ends."""
-    half = samples // 2
+    n, half = len(values), samples // 2
     csum = np.concatenate(([0.0], np.cumsum(values)))
-    index = np.arange(len(values))
-    lo, hi = np.maximum(index - half, 0), np.minimum(index + half + 1, len(values))
-    return (csum[hi] - csum[lo]) / (hi - lo)
+    lo, hi, width = _window_bounds(n, half)
+    return (csum[hi] - csum[lo]) / width
+
+
+@functools.lru_cache(maxsize=16)
+def _window_bounds(n: int, half: int):
+    """moving_average's window [lo, hi) at each of n points and its width, alike for every segment of a length."""
+    index = np.arange(n)
+    lo, hi = np.maximum(index - half, 0), np.minimum(index + half + 1, n)
+    width = (hi - lo).astype(float)
+    for a in (lo, hi, width):
+        a.setflags(write=False)
+    return lo, hi, width
 
 
 def noise_segment_metrics(time, reference, omega, tau, start, end, reference_before) -> dict[str, float]:
@@ -116,7 +133,7 @@ def noise_segment_metrics(time, reference, omega, tau, start, end, reference_bef
     target = float(reference[start])
     e = target - w
     h = float(time[1] - time[0])
-    tail = t >= t[-1] - TAIL_WINDOW + h / 2
+    tail = slice(int(np.searchsorted(t, t[-1] - TAIL_WINDOW + h / 2, side="left")), None)  # t >= that: a suffix
     result = {"t_start": float(time[start]), "t_end": float(time[end - 1]), "reference": target,
               "iae": float(np.trapezoid(np.abs(e), t)), "rms_error_tail": float(np.sqrt(np.mean(e[tail] ** 2))),
               "rms_torque": float(np.sqrt(np.mean(tau[start:end] ** 2)))}

@@ -141,6 +141,16 @@ class PlantFMU(FMUInstance):
             if self.solver == "cvode":
                 self._start_cvode(start_time)
 
+    def reset(self) -> None:
+        """Back to the instantiated state with the start values (fmi2Reset), to be initialized again."""
+        if self._cvode is not None:
+            self._cvode.close()
+            self._cvode = None
+        self._fmpy("fmi2Reset", self.fmu.reset)
+        self._initialized = False
+        self.time = 0.0
+        self.messages.clear()
+
     def _start_cvode(self, start_time):
         self._cvode = self._solver = CVode(self.fmu, self._f, len(STATES), start_time, self.relative_tolerance,
                                            self._check, self._last_message)

@@ -105,6 +105,23 @@ def test_a_noisy_batch_equals_single_runs_whatever_numpy_dispatches(fmu_path, di
     assert same == "True", f"batch != single runs (NumPy's exp differs from libm's in {simd_differs} of 100001)"
 
 
+def test_instances_reused_across_batches_give_the_single_runs(fmu_path):
+    """Batches sharing an unpacked plant reuse its instances, reset: the next batch's runs are still the single
+    runs, after a damping change, a changed plant parameter, an initial state and a diverged run."""
+    from cosim.batch import unpacked_plant
+
+    nominal = load_scenario("nominal")
+    first = [load_scenario("damping-steps"), dataclasses.replace(nominal, plant={"m_p": 1.5}, initial={"theta_dot": 2.0}),
+             dataclasses.replace(nominal, controller={"k_d": 0.5})]  # diverges
+    then = [nominal, dataclasses.replace(nominal, reference=((0.0, 3.0), (4.0, 1.0))), load_scenario("damping-steps")]
+    with unpacked_plant(fmu_path) as unpacked:
+        batches = [run_batch(part, "pd", fmu_path, unpacked=unpacked) for part in (first, then)]
+        assert len(unpacked.opened) == 3 and len(unpacked.idle) == 3  # the second batch made none
+    assert batches[0][2].diverged
+    for part, batch in zip((first, then), batches):
+        _assert_same_runs(batch, [run(s, "pd", fmu_path, "cs") for s in part])
+
+
 def test_a_diverging_run_does_not_stop_the_others(fmu_path):
     base = load_scenario("nominal")
     scenarios = [base, dataclasses.replace(base, controller={"k_d": 0.5})]
