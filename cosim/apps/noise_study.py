@@ -418,7 +418,11 @@ def figure(study: dict, path: Path, seed_means: dict | None = None) -> None:
     names = (("rise_time_ma", "rise time (moving average) [s]"), ("settling_time_ma", "settling time (moving average) [s]"),
              ("iae", "IAE [rad]"), ("rms_torque", "RMS torque [N.m]"))
     labels = [f"{c['reading']}\n{c['derivative']} d/dt\n{c['learning']}" for c in cells]
-    fig, axes = plt.subplots(len(names), 1, figsize=(max(10, 0.6 * len(cells)), 11), sharex=True)
+    width, height = max(10, 0.6 * len(cells)), 11  # inches
+    fig, axes = plt.subplots(len(names), 1, figsize=(width, height), sharex=True)
+    # margins for the known labels, in inches (tight_layout's measuring pass took a third of the drawing time)
+    fig.subplots_adjust(left=0.9 / width, right=1 - 0.1 / width, top=1 - 0.4 / height, bottom=0.8 / height,
+                        hspace=0.06)
     x = np.arange(len(cells))
     for ax, (name, label) in zip(axes, names):
         for offset, controller, text in ((-0.17, "pid", "PID"), (0.17, "pid-fnn", "PID + FNN")):
@@ -438,7 +442,6 @@ def figure(study: dict, path: Path, seed_means: dict | None = None) -> None:
     axes[0].set_title(f"Noise study at SNR {shown:g} dB: mean over the segments, 95 % interval over "
                       f"{study['seeds']} seeds (never settled = segment length)")
     axes[-1].set_xticks(x, labels, fontsize=7)
-    fig.tight_layout()
     save_figure(fig, path)
 
 
