@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
-__all__ = ["CONTROLLER_COLOURS", "REFERENCE_STYLE", "controller_label", "pyplot", "save_figure"]
+__all__ = ["CONTROLLER_COLOURS", "REFERENCE_STYLE", "controller_label", "prepare_figures", "pyplot", "save_figure"]
 
 # One colour per controller kind in every figure; the reference is a thin dashed black line.
 CONTROLLER_COLOURS = {"pd": "tab:blue", "pd-fnn": "tab:orange", "pid": "tab:blue", "pid-fnn": "tab:orange"}
@@ -14,8 +15,43 @@ _RC = {"figure.dpi": 100, "savefig.dpi": 110, "font.size": 9, "axes.titlesize": 
        "lines.linewidth": 1.2, "legend.framealpha": 0.85}
 
 
+_warming: threading.Thread | None = None
+
+
+def prepare_figures() -> None:
+    """For a command that draws its figures after a long wait for its workers (a noise study, a sweep): import
+    matplotlib and draw a throwaway figure (fonts, the PNG writer) on a thread now, so that this second of
+    start-up overlaps the wait instead of adding to the end; `pyplot` waits for it."""
+    global _warming
+    if _warming is None:
+        _warming = threading.Thread(target=_warm_up, name="figure warm-up")  # joined at exit, never cut off
+        _warming.start()
+
+
+def _warm_up() -> None:
+    import io
+
+    try:
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(2, 1.5))
+        ax.errorbar([1, 2], [1, 10], yerr=[0.1, 1], fmt="o", label="warm-up")
+        ax.set_yscale("log")
+        ax.set_title("warm-up")
+        ax.legend()
+        fig.savefig(io.BytesIO(), format="png")
+        plt.close(fig)
+    except Exception:  # nothing is lost: the real figure will meet and report the problem
+        pass
+
+
 def pyplot():
     """matplotlib.pyplot on the Agg back-end with the project's style (imported only where figures are drawn)."""
+    if _warming is not None:
+        _warming.join()
+    return _pyplot()
+
+
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")

@@ -527,6 +527,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
 
         from ..plant_fmu import check_plant_fmu
         from . import cluster as clusters
+        from .style import prepare_figures
 
         # the right kind of FMU, checked here once: a controller FMU or a foreign one would fail every case
         shutil.rmtree(check_plant_fmu(fmu_path, study.mode)[1], ignore_errors=True)
@@ -537,6 +538,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             quiet.enter_context(clusters.quiet_dask_logs())
             client, local = clusters.connect(scheduler, workers, security, stream)
             clusters.check_workers(client)
+            prepare_figures()  # matplotlib loads while the workers run, not after them
             # only now, with a cluster that can run the cases: an unreachable one leaves nothing behind
             print(summary, file=stream)
             (out / "cases").mkdir(parents=True, exist_ok=True)
