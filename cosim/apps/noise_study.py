@@ -54,6 +54,9 @@ COMPARED = ("rise_time_ma", "settling_time_ma", "iae")  # the claim's words: ris
 SEGMENT_COLUMNS = ("snr_db", "reading", "derivative", "learning", "dead_zone", "controller", "seed", "segment") \
     + NOISE_METRIC_NAMES + ("complete", "noise_std")
 _COLUMN = {name: k for k, name in enumerate(SEGMENT_COLUMNS)}
+# runs a worker's task takes, BATCH_RUNS at a time: its later batches reuse the first's FMU instances, and the
+# study's 32 x 40 runs still make several tasks per worker
+STUDY_CHUNK = 2 * BATCH_RUNS
 
 
 def _cell_scenario(base: Scenario, snr: float, reading: str, derivative: str, learning: str, dead_zone: float,
@@ -87,7 +90,7 @@ def _chunk_metrics(chunk, kind, fmu_path):
 
 
 def _run_all(jobs, kind, fmu_path, progress, pool=None, stop_requested=lambda: False):
-    """Every job (key, scenario) in lockstep batches of BATCH_RUNS, spread over the `pool`'s processes (None:
+    """Every job (key, scenario) in chunks of STUDY_CHUNK runs, spread over the `pool`'s processes (None:
     in this process)."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
@@ -95,7 +98,7 @@ def _run_all(jobs, kind, fmu_path, progress, pool=None, stop_requested=lambda: F
 
     # runs of one learning law and width law side by side: a batch of alike choices steps a specialized controller
     jobs = sorted(jobs, key=lambda job: flags_of(job[1].controller_config(kind)))
-    chunks = [jobs[k:k + BATCH_RUNS] for k in range(0, len(jobs), BATCH_RUNS)]
+    chunks = [jobs[k:k + STUDY_CHUNK] for k in range(0, len(jobs), STUDY_CHUNK)]
     out, done = {}, 0
     if pool is None or len(chunks) == 1:
         for chunk in chunks:
