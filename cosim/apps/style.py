@@ -18,20 +18,24 @@ _RC = {"figure.dpi": 100, "savefig.dpi": 110, "font.size": 9, "axes.titlesize": 
 _warming: threading.Thread | None = None
 
 
-def prepare_figures() -> None:
+def prepare_figures(before=None) -> None:
     """For a command that draws its figures after a long wait for its workers (a noise study, a sweep): import
     matplotlib and draw a throwaway figure (fonts, the PNG writer) on a thread now, so that this second of
-    start-up overlaps the wait instead of adding to the end; `pyplot` waits for it."""
+    start-up overlaps the wait instead of adding to the end; `pyplot` waits for it. `before`: more of the end's
+    start-up (other imports) for the same thread, first (imports on two threads at once could wait on each
+    other)."""
     global _warming
     if _warming is None:
-        _warming = threading.Thread(target=_warm_up, name="figure warm-up")  # joined at exit, never cut off
+        _warming = threading.Thread(target=_warm_up, args=(before,), name="figure warm-up")  # joined at exit
         _warming.start()
 
 
-def _warm_up() -> None:
+def _warm_up(before) -> None:
     import io
 
     try:
+        if before is not None:
+            before()
         plt = _pyplot()
         fig, ax = plt.subplots(figsize=(2, 1.5))
         ax.errorbar([1, 2], [1, 10], yerr=[0.1, 1], fmt="o", label="warm-up")
