@@ -263,6 +263,24 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere():
     assert "5/5" in tty.getvalue() and "\r" in tty.getvalue()  # tqdm redraws one line
 
 
+def test_a_reported_rate_counts_from_the_works_start_not_its_first_report():
+    """A study's first report comes when its first batch is done: the rate is runs per second of work, not the
+    first batch over the microseconds since that report (it read 8.6e+06/s)."""
+    import io
+    import re
+    import time
+
+    from cosim.apps.progress import progress_callback
+
+    plain = io.StringIO()
+    report = progress_callback("noise study, PID", "run", stream=plain)
+    time.sleep(0.5)
+    report(64, 128)
+    report(128, 128)
+    rates = [float(r) for r in re.findall(r"runs, ([0-9.e+]+)/s", plain.getvalue())]
+    assert rates and all(r <= 128 / 0.5 for r in rates), plain.getvalue()
+
+
 def test_the_default_cluster_listens_on_loopback_only():
     import io
 

@@ -17,19 +17,24 @@ class Progress:
     `describe(text)` names the item under way on the bar.
     """
 
-    def __init__(self, total: int, label: str, unit: str = "case", stream=None, every: float = 10.0):
+    def __init__(self, total: int, label: str, unit: str = "case", stream=None, every: float = 10.0,
+                 started: float | None = None):
+        """`started`: when the work began (time.monotonic()), if before now; rate and ETA count from it."""
         self.total, self.label, self.unit = total, label, unit
         self.stream = stream or sys.stderr
         self.done = self.failed = 0
         self.every = every
         self._bar = None
-        self._started = self._last_time = time.monotonic()
+        self._last_time = time.monotonic()
+        self._started = self._last_time if started is None else started
         self._last_tenth = 0
         if self.stream.isatty():
             from tqdm import tqdm
 
             self._bar = tqdm(total=total, desc=label, unit=unit, file=self.stream, dynamic_ncols=True,
                              postfix={"failed": 0})
+            if started is not None:  # tqdm's clock is time.time()
+                self._bar.start_t -= self._last_time - started
 
     def update(self, n: int = 1, failed: int = 0) -> None:
         self.done += n
@@ -74,12 +79,14 @@ class Progress:
 
 def progress_callback(label: str, unit: str, stream=None, every: float = 10.0):
     """`report(done, total)` for code that counts its own work (a study's runs, an animation's frames): a
-    `Progress` made at the first report, closed at the last."""
+    `Progress` made at the first report, closed at the last; its rate counts from this call (the work's start),
+    not from the first report."""
     state = {}
+    started = time.monotonic()
 
     def report(done: int, total: int) -> None:
         if "progress" not in state:
-            state["progress"] = Progress(total, label, unit, stream=stream, every=every)
+            state["progress"] = Progress(total, label, unit, stream=stream, every=every, started=started)
         progress = state["progress"]
         progress.update_to(done)
         if done >= total:
