@@ -38,3 +38,22 @@ def test_a_paper_run_imports_no_casadi_and_compiles_nothing(fmu_path, tmp_path):
     assert report["status"] == 0
     assert report["modules"] == []
     assert report["subprocesses"] == []
+
+
+def test_the_command_line_gives_numpy_one_blas_thread_unless_the_user_chose(monkeypatch):
+    """OpenBLAS's thread per core spins at NumPy's start on the cores a study's workers need: the command line
+    sets one thread for itself and the processes it starts; a user's own value stays, and the bench's
+    yardsticks run with the user's environment."""
+    import os
+
+    from cosim.apps.processes import _BLAS_DEFAULTED, one_blas_thread, users_environment
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.delenv(_BLAS_DEFAULTED, raising=False)
+    one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    assert "OPENBLAS_NUM_THREADS" not in users_environment() and _BLAS_DEFAULTED not in users_environment()
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    monkeypatch.delenv(_BLAS_DEFAULTED)
+    one_blas_thread()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == users_environment()["OPENBLAS_NUM_THREADS"] == "3"

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from ..errors import UsageError
 from .options import resolve_fmu
+from .processes import users_environment
 
 __all__ = ["run_benchmark"]
 
@@ -337,6 +338,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
     run_batch(batch[:2], "pid-fnn", fmu_path)  # and the batch's closed loop
     go_compiled = _compiled_lower_bound(steps)
+    yardstick_env = users_environment()  # the yardsticks run as a user's own script would
     results = {}
 
     def keep(name, fn):
@@ -362,7 +364,8 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         METRICS_BATCH_ROW: lambda: _timed(
             lambda: run_batch(batch, "pid-fnn", fmu_path, columns=CASE_ROW_COLUMNS))() / batch_size,
         "(f) plain NumPy loop": lambda: float(subprocess.run([sys.executable, *NUMPY_LOOP], capture_output=True,
-                                                             text=True, check=True).stdout.split(",")[-1].split()[0]),
+                                                             text=True, check=True, env=yardstick_env
+                                                             ).stdout.split(",")[-1].split()[0]),
     }
     step_times = interleaved(per_step, repeats)
     results["compiled"] = go_compiled()
@@ -379,8 +382,9 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
             "simulate": _timed_process(simulate),
             "simulate --python-controller": _timed_process(simulate + ["--python-controller"]),
             "simulate --controller-fmu": _timed_process(simulate + ["--controller-fmu", str(controller_fmu)]),
-            "numpy": _timed_process([sys.executable, *NUMPY_LOOP, "--out", str(Path(d) / "numpy.csv")]),
-            "fmpy": _timed_process([sys.executable, *FMPY_LOOP, str(fmu_path), "--out", str(Path(d) / "fmpy.csv")]),
+            "numpy": _timed_process([sys.executable, *NUMPY_LOOP, "--out", str(Path(d) / "numpy.csv")], yardstick_env),
+            "fmpy": _timed_process([sys.executable, *FMPY_LOOP, str(fmu_path), "--out", str(Path(d) / "fmpy.csv")],
+                                   yardstick_env),
             "start-up": _timed_process([sys.executable, "-m", "cosim.cli", "simulate", "--scenario", str(one_step),
                                         "--controller", "pid-fnn", "--out", str(out), "--fmu", str(fmu_path)]),
         }
