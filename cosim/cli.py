@@ -73,7 +73,7 @@ def _terminate_as_interrupt(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     import signal
 
-    from cosim.apps.processes import one_blas_thread
+    from cosim.apps.environment import one_blas_thread
 
     one_blas_thread()  # before any command imports NumPy
     argv = sys.argv[1:] if argv is None else list(argv)

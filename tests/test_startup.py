@@ -46,7 +46,7 @@ def test_the_command_line_gives_numpy_one_blas_thread_unless_the_user_chose(monk
     yardsticks run with the user's environment."""
     import os
 
-    from cosim.apps.processes import _BLAS_DEFAULTED, one_blas_thread, users_environment
+    from cosim.apps.environment import _BLAS_DEFAULTED, one_blas_thread, users_environment
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     monkeypatch.delenv(_BLAS_DEFAULTED, raising=False)

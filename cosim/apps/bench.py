@@ -29,7 +29,7 @@ from pathlib import Path
 
 from ..errors import UsageError
 from .options import resolve_fmu
-from .processes import users_environment
+from .environment import users_environment
 
 __all__ = ["run_benchmark"]
 

@@ -9,31 +9,9 @@ them and keeps what is finished.
 from __future__ import annotations
 
 import contextlib
-import functools
+import multiprocessing.context
 import os
 import signal
-
-# Set by `one_blas_thread` where it chose OPENBLAS_NUM_THREADS (not the user), for `users_environment`.
-_BLAS_DEFAULTED = "SPHEREBOT_DEFAULTED_OPENBLAS_THREADS"
-
-
-def one_blas_thread() -> None:
-    """This process and the ones it starts (pools, a LocalCluster's workers) get NumPy's OpenBLAS with one thread,
-    unless the user set OPENBLAS_NUM_THREADS: its thread per core spins for about 0.13 s of CPU when NumPy loads,
-    on the cores a study's workers need, and nothing here multiplies matrices big enough to use them. Call it
-    before NumPy is imported (the command line does)."""
-    if "OPENBLAS_NUM_THREADS" not in os.environ:
-        os.environ["OPENBLAS_NUM_THREADS"] = "1"
-        os.environ[_BLAS_DEFAULTED] = "1"
-
-
-def users_environment() -> dict[str, str]:
-    """The environment without what `one_blas_thread` chose: for processes that must run as a user's own script
-    would (the bench's yardsticks)."""
-    env = dict(os.environ)
-    if env.pop(_BLAS_DEFAULTED, None):
-        env.pop("OPENBLAS_NUM_THREADS", None)
-    return env
 
 
 @contextlib.contextmanager
@@ -53,20 +31,14 @@ def children_deaf_to_ctrl_c():
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
-@functools.lru_cache(maxsize=None)
-def _deaf_spawn_context():
-    """A spawn context whose processes start deaf to Ctrl-C (multiprocessing imported only where pools start)."""
-    import multiprocessing.context
+class _DeafSpawnProcess(multiprocessing.context.SpawnProcess):
+    def start(self):
+        with children_deaf_to_ctrl_c():
+            super().start()
 
-    class DeafSpawnProcess(multiprocessing.context.SpawnProcess):
-        def start(self):
-            with children_deaf_to_ctrl_c():
-                super().start()
 
-    class DeafSpawnContext(multiprocessing.context.SpawnContext):
-        Process = DeafSpawnProcess
-
-    return DeafSpawnContext()
+class _DeafSpawnContext(multiprocessing.context.SpawnContext):
+    Process = _DeafSpawnProcess
 
 
 def _exit_on_terminate(signum, frame):
@@ -85,7 +57,7 @@ def spawn_pool(workers: int):
     """A process pool of clean interpreters (no inherited FMU instances or signal handlers), deaf to Ctrl-C."""
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(workers, mp_context=_deaf_spawn_context(), initializer=_worker_start)
+    return ProcessPoolExecutor(workers, mp_context=_DeafSpawnContext(), initializer=_worker_start)
 
 
 def stop_pool(pool) -> None:
