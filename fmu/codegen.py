@@ -8,11 +8,13 @@ No physics and no controller is written in C by hand; every function here takes 
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["shared_subexpressions", "checked_derivatives", "generate_model_functions", "generate_config_header", "dependency_sparsity"]
+__all__ = ["shared_subexpressions", "checked_derivatives", "without_argument_checks", "generate_model_functions",
+           "generate_config_header", "dependency_sparsity"]
 
 _MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
                  "flag": "MINIMUM_FLAG", "built": "MINIMUM_BUILT"}
@@ -46,12 +48,30 @@ def _generated_functions(model) -> dict[str, ca.Function]:
     return {**functions, "model_ode_checked": checked_derivatives(functions)}
 
 
+_GUARDED_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+
+
+def without_argument_checks(source: str) -> str:
+    """CasADi's C reads each input through a guard, `arg[i] ? arg[i][k] : 0` (a caller may leave an input out);
+    every caller here passes all of them. Read directly: the same arithmetic, and GCC no longer duplicates code
+    along the guards' paths (in the plant's ODE it took cos of the angle a second time beside the sincos,
+    three extra calls a step)."""
+    unguarded, count = _GUARDED_READ.subn(r"arg[\1][\2]", source)
+    if count == 0 or "? arg[" in unguarded:  # CasADi wrote its reads another way: say so, do not guess
+        raise RuntimeError("fmu.codegen.without_argument_checks: CasADi's input reads are not of the form "
+                           "'arg[i]? arg[i][k] : 0' any more; update the pattern")
+    return unguarded
+
+
 def generate_model_functions(directory, model) -> list[str]:
-    """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator; return the file names."""
+    """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator (its input guards dropped,
+    `without_argument_checks`); return the file names."""
     gen = ca.CodeGenerator("model_functions.c", {"with_header": True})
     for f in _generated_functions(model).values():
         gen.add(shared_subexpressions(f))
     gen.generate(f"{Path(directory)}{os.sep}")  # the prefix: no change of the process's directory
+    source = Path(directory) / "model_functions.c"
+    source.write_text(without_argument_checks(source.read_text()))
     return ["model_functions.c", "model_functions.h"]
 
 

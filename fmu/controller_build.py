@@ -43,11 +43,11 @@ def controller_source(n_a: int = 3, n_b: int = 3, flags: tuple[bool, ...] | None
 
     from controller.symbolic import step_function
 
-    from .codegen import shared_subexpressions
+    from .codegen import shared_subexpressions, without_argument_checks
 
     generator = ca.CodeGenerator("controller_step.c", {"with_header": False})
     generator.add(shared_subexpressions(step_function(n_a, n_b, flags=flags)))
-    return generator.dump()
+    return without_argument_checks(generator.dump())
 
 
 def controller_library(n_a: int = 3, n_b: int = 3, flags: tuple[bool, ...] | None = None) -> Path:

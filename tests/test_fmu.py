@@ -341,6 +341,7 @@ def test_error_controlled_co_simulation_meets_its_tolerance(fmu_path, eom):
     assert coarse_error > 10 * adaptive_error  # fixed RK4 at the same first step is much worse
 
 
+@pytest.mark.casadi_plugins  # CasADi's code generator writes files through a plugin
 def test_the_checked_first_stage_computes_the_ode_and_validity_doubles(tmp_path):
     """A Co-Simulation step's first stage calls model_ode_checked, generated from model_ode and model_validity
     (the derivatives and det M from one evaluation): compiled as the FMU compiles it, it returns the two
