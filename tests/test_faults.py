@@ -240,7 +240,8 @@ def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path):
     """Every phase of `reproduce --noise-study` answers a signal: SIGTERM sent while the noise study runs (it used
     to run on for 15-19 s and exit 0; SIGINT is turned into the same stop request), the command ends with 130
     within seconds, and the folder has no report that looks current; an earlier report is kept as
-    report.previous.md."""
+    report.previous.md. The study runs from the start, beside the eight runs and the figures: the signal comes
+    while the figures are drawn."""
     signum = signal.SIGTERM
     out = tmp_path / "out"
     out.mkdir()
@@ -249,7 +250,7 @@ def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path):
                              "--fmu", str(fmu_path)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     seen = ""
-    while "noise study, " not in seen:  # the study's first progress line: it is under way
+    while "figures: " not in seen:  # the eight runs are done; the study is under way beside the figures
         line = proc.stderr.readline()
         assert line, f"reproduce ended before its noise study: {seen}"
         seen += line

@@ -24,6 +24,8 @@ from ..scenario import load_scenario
 from .options import StopFlag, resolve_fmu
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
 from .progress import Progress, progress_callback
+from .noise_study import noise_study as run_noise_study
+from .noise_study import study_workers, write_noise_study
 from .processes import spawn_pool, stop_pool
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
@@ -200,14 +202,19 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     if (out / "report.md").is_file():  # an earlier report describes the runs about to be replaced: kept, and
         os.replace(out / "report.md", out / "report.previous.md")  # no longer looking current if this one stops
     progress = Progress(len(PAPER_RUNS), "reproduce", unit="run", stream=stream)
-    pool = seeds = ours = None
+    pool = seeds = ours = study = None
     if (os.cpu_count() or 1) >= 2:  # the seed batches, then our figures, on another core while this one works
         pool = spawn_pool(2)
         seeds = pool.submit(noise_over_seeds, str(fmu_path), profile, noise_seeds)
+        if noise_study and study_workers(workers) == 2:
+            # the study's batches queue behind the seeds in the same pool and run while this process makes the
+            # eight runs and draws every figure, instead of after them
+            study = _BackgroundStudy(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile), stream,
+                                     pool, stop_requested)
     try:
         results, metrics, takeover = _runs(out, fmu_path, mode, profile, progress, stop_requested)
         print("figures: the paper's Figs. 5-13 and ours", file=stream, flush=True)
-        if pool is not None:  # Figs. 10-13 and ours in the second process, Figs. 5-9 here
+        if pool is not None and study is None:  # Figs. 10-13 and ours in the second process, Figs. 5-9 here
             ours = pool.submit(draw_in_worker, out, results, metrics, (10, 11, 12, 13))
             paper_figures = draw_paper_figures(out, results, metrics, (5, 6, 7, 8, 9))
         else:
@@ -227,9 +234,11 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
             raise
         if stop_requested():
             raise KeyboardInterrupt
-    except BaseException:  # interrupted or failed: the worker's figures and seeds are not waited for
+    except BaseException:  # interrupted or failed: the worker's figures, seeds and study are not waited for
         if pool is not None:
             stop_pool(pool)
+        if study is not None:
+            study.stop()
         raise
     atomic_write(out / "noisy_seeds_metrics.csv", table_bytes(("controller", "seed", "segment") + NOISE_METRIC_NAMES,
                                                               noise["rows"]))
@@ -238,25 +247,87 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
     claims = evaluate_claims(metrics, takeover, nominal.initial_zeta(), k_p, noise)
     study_section = None
     if noise_study:
-        from .noise_study import noise_study as run_noise_study
-        from .noise_study import study_workers, write_noise_study
-
-        # the running two-process pool serves the study too, where the study would start two processes itself
-        shared = pool if pool is not None and study_workers(workers) == 2 else None
         try:
-            study = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
-                                    progress=lambda stage: progress_callback(f"noise study, {stage}", "run", stream),
-                                    workers=workers, stop_requested=stop_requested, pool=shared)
+            if study is not None:
+                study.show_progress()
+                outcome = study.outcome()
+            else:
+                outcome = run_noise_study(fmu_path, noise_seeds, _profiled(load_scenario("noisy"), profile),
+                                          progress=lambda stage: progress_callback(f"noise study, {stage}", "run",
+                                                                                   stream),
+                                          workers=workers, stop_requested=stop_requested)
         except BaseException:
             if pool is not None:
                 stop_pool(pool)
+            if study is not None:
+                study.stop()
             raise
-        study_section = write_noise_study(study, out)["section"]
+        study_section = write_noise_study(outcome, out)["section"]
     if pool is not None:
         pool.shutdown()
     atomic_write(out / "report.md", _report(claims, metrics, paper_figures, figures, results, mode, profile, noise,
                                             study_section).encode())
     return {"claims": claims, "metrics": metrics, "results": results, "noise": noise}
+
+
+class _BackgroundStudy:
+    """`noise_study` on a thread of this process, its batches in the caller's pool: it starts at once and its
+    runs fill the cores while the caller works. Its progress lines wait for `show_progress` (two reports at
+    once would interleave); `outcome()` waits for it and returns the study or raises what stopped it."""
+
+    def __init__(self, fmu_path, seeds: int, scenario, stream, pool, stop_requested):
+        import threading
+
+        self._stream = stream
+        self._lock = threading.Lock()
+        self._shown = False
+        self._held: dict[str, tuple] = {}  # stage -> (its report, the last done, total), until shown
+        self._stopping = threading.Event()
+        self._result = self._error = None
+        self._thread = threading.Thread(target=self._run, name="noise study", daemon=True,
+                                        args=(fmu_path, seeds, scenario, pool, stop_requested))
+        self._thread.start()
+
+    def _run(self, fmu_path, seeds, scenario, pool, stop_requested):
+        try:
+            self._result = run_noise_study(fmu_path, seeds, scenario, progress=self._progress, pool=pool,
+                                           stop_requested=lambda: self._stopping.is_set() or stop_requested())
+        except BaseException as exc:  # KeyboardInterrupt included: handed to the caller by outcome()
+            self._error = exc
+
+    def _progress(self, stage: str):
+        report = progress_callback(f"noise study, {stage}", "run", self._stream)
+
+        def held_back(done: int, total: int) -> None:
+            with self._lock:
+                if self._shown:
+                    report(done, total)
+                else:
+                    self._held[stage] = (report, done, total)
+
+        return held_back
+
+    def show_progress(self) -> None:
+        """From now on the study's progress shows, starting with where each stage has got to."""
+        with self._lock:
+            self._shown = True
+            for report, done, total in self._held.values():
+                report(done, total)
+
+    def _join(self) -> None:
+        while self._thread.is_alive():  # short waits: a signal's handler runs in between
+            self._thread.join(0.5)
+
+    def outcome(self) -> dict:
+        self._join()
+        if self._error is not None:
+            raise self._error
+        return self._result
+
+    def stop(self) -> None:
+        """Ask the study to stop and wait for it (its pool stopped first, it ends within a second)."""
+        self._stopping.set()
+        self._join()
 
 
 def _noise_note(results) -> str:
