@@ -81,15 +81,35 @@ def plain_tcp_warning(address: str) -> str | None:
             "run code on its workers; use tls:// (see docs/guide/cluster.md)")
 
 
+# A LocalCluster's housekeeping, set for the few long tasks of a sweep on the cores its workers need (a remote
+# cluster keeps its own configuration). Dask's defaults cost a 2-core machine's workers about a tenth of their
+# speed (interleaved, 4 rounds of 2 x 512 cases: 12.4-14.0 -> 11.8-12.4 ms a case).
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,  # a stack sample every 10 ms, for a dashboard not started
+    "distributed.scheduler.work-stealing": False,  # tasks are queued on the scheduler and few: nothing to steal
+    "distributed.worker.memory.monitor-interval": "1s",  # the nannies' memory polls (100 ms)
+    "distributed.admin.tick.interval": "1s",  # the event loops' blocked-loop check (20 ms)
+    "distributed.admin.system-monitor.interval": "5s",  # CPU and memory samples for the dashboard (500 ms)
+}
+# glibc keeps this much freed memory (Dask's workers: 64 KiB): a batch's sample arrays, freed, are reused by the
+# next instead of being handed back and faulted in, zeroed, again
+WORKER_MALLOC_TRIM_THRESHOLD = 128 * 2**20
+
+
 def connect(scheduler: str | None, workers: int | None, security, stream):
     """(client, local cluster or None): a LocalCluster on 127.0.0.1 with `workers` processes, or a client of
     the given scheduler. An unreachable or refusing scheduler is one ConfigurationError line."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     from .processes import children_deaf_to_ctrl_c
 
     if not scheduler:
-        with children_deaf_to_ctrl_c():  # the cluster's loop thread starts the workers, restarted ones too
+        environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
+                   "MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM_THRESHOLD}
+        # the cluster's loop thread starts the workers, restarted ones too
+        with children_deaf_to_ctrl_c(), dask.config.set({**LOCAL_CLUSTER_CONFIG,
+                                                          "distributed.nanny.pre-spawn-environ": environ}):
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address=None)
         return Client(cluster), cluster

@@ -507,8 +507,6 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     """
     import sys
 
-    import pandas as pd
-
     from fmu.files import atomic_path
 
     from ..results import atomic_write
@@ -538,7 +536,9 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             quiet.enter_context(clusters.quiet_dask_logs())
             client, local = clusters.connect(scheduler, workers, security, stream)
             clusters.check_workers(client)
-            prepare_figures()  # matplotlib loads while the workers run, not after them
+            # the end's tables and figure (pandas, pyarrow, matplotlib: over a second of imports) load on a
+            # thread while the workers run, not after them
+            prepare_figures(before=_import_table_writers)
             # only now, with a cluster that can run the cases: an unreachable one leaves nothing behind
             print(summary, file=stream)
             (out / "cases").mkdir(parents=True, exist_ok=True)
@@ -573,6 +573,8 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
                 interrupted = True
             finally:
                 quiet.close()
+    import pandas as pd
+
     (out / "cases").mkdir(parents=True, exist_ok=True)
     wanted = {case_id(c) for c in study.cases}
     rows = [r for identifier, r in stored_rows(out).items() if identifier in wanted]
@@ -584,6 +586,11 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
     failed = sum(bool(r.get("failed")) for r in rows)
     return {"cases": len(study.cases), "done": len(rows), "interrupted": interrupted, "figure": figure,
             "failed": failed}
+
+
+def _import_table_writers() -> None:
+    import pandas  # noqa: F401
+    import pyarrow.parquet  # noqa: F401
 
 
 def _quiet_distributed_logs():
