@@ -21,12 +21,12 @@ from ..metrics import (
 )
 from ..results import atomic_write, check_output_folder, table_bytes, write_run
 from ..scenario import load_scenario
-from .options import StopFlag, resolve_fmu
-from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
-from .progress import Progress, progress_callback
 from .noise_study import noise_study as run_noise_study
 from .noise_study import study_workers, write_noise_study
+from .options import StopFlag, resolve_fmu
+from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
 from .processes import spawn_pool, stop_pool
+from .progress import Progress, progress_callback
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
 
