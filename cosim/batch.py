@@ -221,10 +221,10 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
     choices = {flags_of(c) for c in configs}  # one kind and laws for all (the usual batch): a specialized step
     closed_loop = closed_loop_library(n_a, n_b, choices.pop() if len(choices) == 1 else None)
 
-    plants, handed_back = [], False
+    plants, ended_well = [], False
     try:
         for s in scenarios:
-            plants.append(_instance(fmu_path, unpacked, plants[0] if plants else None))
+            plants.append(_instance(fmu_path, unpacked))
             plants[-1].initialize({**s.plant, **s.initial})
         states = np.array([p.states() for p in plants])  # (n, 4), updated in place by the loop
         fmu0 = plants[0]
@@ -262,10 +262,10 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
             k = k_end
             if progress is not None:
                 progress(min(k, n_steps) / n_steps)
-        handed_back = _hand_back(plants, ended, unpacked)
-    finally:
-        if not handed_back:
-            _close(plants, unpacked)
+        ended_well = True
+    finally:  # instances whose runs had no FMI failure serve the next batch; all are freed with `unpacked`
+        if ended_well:
+            unpacked.idle.extend(plant for plant, how in zip(plants, ended) if how != 2)
     wall = _time.perf_counter() - started
     layout = state_layout(n_a, n_b)["max_abs_tau_rate"].start
     settings = {}  # each distinct configuration's settings once (asdict copies deeply), a copy for each result
@@ -299,36 +299,16 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
     return results
 
 
-def _instance(fmu_path, unpacked, batch_first: PlantFMU | None) -> PlantFMU:
+def _instance(fmu_path, unpacked: _UnpackedPlant) -> PlantFMU:
     """A Co-Simulation instance of the unpacked plant: an idle one reset, else a new one sharing the function
-    table of the first the unpacked plant made (or, of a plain tuple, of the batch's first)."""
-    reusable = getattr(unpacked, "idle", None)
-    if reusable:
-        plant = reusable.pop()
+    table of the first it made."""
+    if unpacked.idle:
+        plant = unpacked.idle.pop()
         plant.reset()
         return plant
-    made = getattr(unpacked, "opened", None)
-    plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=made[0] if made else batch_first)
-    if made is not None:
-        made.append(plant)
+    plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=unpacked.opened[0] if unpacked.opened else None)
+    unpacked.opened.append(plant)
     return plant
-
-
-def _hand_back(plants, ended, unpacked) -> bool:
-    """Instances whose runs ended without an FMI failure go back to the unpacked plant for its next batch;
-    False where it keeps none (a plain (model description, folder) tuple)."""
-    if not hasattr(unpacked, "idle"):
-        return False
-    unpacked.idle.extend(plant for plant, how in zip(plants, ended) if how != 2)
-    return True
-
-
-def _close(plants, unpacked) -> None:
-    """Free a batch's instances (those an unpacked plant made are freed when it ends)."""
-    kept = set(map(id, getattr(unpacked, "opened", ())))
-    for plant in reversed(plants):  # the first, whose function table the others use, last
-        if id(plant) not in kept:
-            plant.close()
 
 
 def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS, columns: tuple[str, ...] | None = None):

@@ -72,7 +72,8 @@ def _cell_scenario(base: Scenario, snr: float, reading: str, derivative: str, le
 
 
 def _chunk_metrics(chunk, kind, fmu_path):
-    """One lockstep batch: key -> (segment metrics, complete, spread of tau_c before the first change, noise sigma)."""
+    """One task's jobs, BATCH_RUNS at a time in lockstep: key -> (segment metrics, complete, spread of tau_c before
+    the first change, noise sigma)."""
     out = {}
     runs = run_batches([s for _, s in chunk], kind, fmu_path, columns=("omega", "tau", "tau_c"))  # what is read here
     for (key, scenario), result in zip(chunk, runs):
