@@ -13,7 +13,8 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["shared_subexpressions", "checked_derivatives", "without_argument_checks", "generate_model_functions",
+__all__ = ["shared_subexpressions", "checked_derivatives", "without_argument_checks", "with_exp_shortcuts",
+           "compiled_form", "generate_model_functions",
            "generate_config_header", "dependency_sparsity"]
 
 _MINIMUM_CODE = {None: "MINIMUM_NONE", "positive": "MINIMUM_POSITIVE", "non-negative": "MINIMUM_NON_NEGATIVE",
@@ -63,15 +64,43 @@ def without_argument_checks(source: str) -> str:
     return unguarded
 
 
+_EXP_CALL = re.compile(r"\bexp\(")
+# Below ln(2**-1075) = -745.13, exp rounds to 0.0 exactly; -746 leaves a margin.
+_SHORTCUT_EXP = """
+/* exp(x) where libm's result is known exactly: exp(0) = 1 (a membership's nearest set, exp(lowest - lowest)) and
+ * 0 below -746 (far sets: libm's underflow path, which sets errno, costs several plain calls). The same doubles. */
+static double shortcut_exp(double x) { return x == 0.0 ? 1.0 : (x < -746.0 ? 0.0 : exp(x)); }
+"""
+
+
+def with_exp_shortcuts(source: str) -> str:
+    """`source` with each exp call made through `shortcut_exp`, which skips libm for the two arguments whose
+    result is exact (0 and below -746): the controller's memberships take exp(0) once per input and exp of
+    far sets' large negative exponents often. A source without exp is returned as it is."""
+    if not _EXP_CALL.search(source):
+        return source
+    head = "#include <math.h>\n"
+    if head not in source:
+        raise RuntimeError("fmu.codegen.with_exp_shortcuts: the generated C does not include <math.h> as expected")
+    at = source.index(head) + len(head)
+    return source[:at] + _SHORTCUT_EXP + _EXP_CALL.sub("shortcut_exp(", source[at:])
+
+
+def compiled_form(source: str) -> str:
+    """CasADi's generated C as every library here compiles it: inputs read directly (`without_argument_checks`),
+    exp through its exact shortcuts (`with_exp_shortcuts`). The same arithmetic, less work."""
+    return with_exp_shortcuts(without_argument_checks(source))
+
+
 def generate_model_functions(directory, model) -> list[str]:
-    """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator (its input guards dropped,
-    `without_argument_checks`); return the file names."""
+    """Write model_functions.c and .h into `directory` with CasADi's CodeGenerator (in `compiled_form`); return the
+    file names."""
     gen = ca.CodeGenerator("model_functions.c", {"with_header": True})
     for f in _generated_functions(model).values():
         gen.add(shared_subexpressions(f))
     gen.generate(f"{Path(directory)}{os.sep}")  # the prefix: no change of the process's directory
     source = Path(directory) / "model_functions.c"
-    source.write_text(without_argument_checks(source.read_text()))
+    source.write_text(compiled_form(source.read_text()))
     return ["model_functions.c", "model_functions.h"]
 
 

@@ -19,7 +19,10 @@ from .cache import shared_library
 __all__ = ["CONTROLLER_CFLAGS", "flags_label", "controller_key_parts", "controller_library", "controller_source"]
 
 # -ffp-contract=off: no fused multiply-adds, so the compiled step computes the Python controller's doubles.
-CONTROLLER_CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off")
+# -fno-semantic-interposition: CasADi's helpers (casadi_sq) are exported functions, which in a -fPIC library GCC
+# otherwise calls through the PLT instead of inlining (10 % of a batch). (-fvisibility=hidden would also hide
+# CasADi's entry points: its export macro needs GCC_HASCLASSVISIBILITY.)
+CONTROLLER_CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-semantic-interposition")
 _SOURCES = ("symbolic.py", "fnn.py", "config.py")
 _GENERATOR_SOURCES = ("controller_build.py", "codegen.py")
 
@@ -43,11 +46,11 @@ def controller_source(n_a: int = 3, n_b: int = 3, flags: tuple[bool, ...] | None
 
     from controller.symbolic import step_function
 
-    from .codegen import shared_subexpressions, without_argument_checks
+    from .codegen import compiled_form, shared_subexpressions
 
     generator = ca.CodeGenerator("controller_step.c", {"with_header": False})
     generator.add(shared_subexpressions(step_function(n_a, n_b, flags=flags)))
-    return without_argument_checks(generator.dump())
+    return compiled_form(generator.dump())
 
 
 def controller_library(n_a: int = 3, n_b: int = 3, flags: tuple[bool, ...] | None = None) -> Path:

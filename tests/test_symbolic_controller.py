@@ -154,3 +154,41 @@ def test_the_compiled_controller_refuses_what_it_cannot_do(fmu_path, tmp_path, c
     assert main(["simulate", "--scenario", "nominal", "--controller", "pid-fnn", "--out", str(tmp_path / "r.csv"),
                  "--fmu", str(fmu_path), "--compiled-controller", "--log-parameters"]) == 2
     assert "--log-parameters: a compiled controller" in capsys.readouterr().err
+
+
+def test_the_exp_shortcuts_compute_libms_doubles(tmp_path):
+    """`fmu.codegen.compiled_form` routes every exp of generated C through shortcut_exp (exp(0) = 1 and 0 below
+    -746 without calling libm): compiled with the controller's flags, it returns what the plain generated C
+    returns, bit for bit, at the shortcuts' edges and at random arguments of the range a membership meets."""
+    import casadi as ca
+
+    from fmu.cache import compile_shared
+    from fmu.codegen import compiled_form, without_argument_checks
+    from fmu.controller_build import CONTROLLER_CFLAGS
+
+    x = ca.SX.sym("x")
+    generator = ca.CodeGenerator("exp_only.c", {"with_header": False})
+    generator.add(ca.Function("exp_only", [x], [ca.exp(x)]))
+    plain_source = generator.dump()
+    shortcut_source = compiled_form(plain_source)
+    assert shortcut_source.count("shortcut_exp(") == 2  # its definition and the one call
+    edges = [0.0, -0.0, 1.0, -1.0, -708.4, -744.4, -745.1332191019411, -745.1332191019412, -745.14,
+             np.nextafter(-746.0, 0.0), -746.0, np.nextafter(-746.0, -np.inf), -1e300, -np.inf, np.inf, np.nan,
+             709.78, 709.79, 5e-324, -5e-324]
+    arguments = np.concatenate([edges, np.random.default_rng(3).uniform(-800.0, 50.0, 20_000)])
+    results = []
+    for name, source in (("plain", without_argument_checks(plain_source)), ("shortcut", shortcut_source)):
+        (tmp_path / f"{name}.c").write_text(source)
+        compile_shared(tmp_path / f"{name}.c", tmp_path / f"{name}.so", CONTROLLER_CFLAGS, name)
+        function = ctypes.CDLL(str(tmp_path / f"{name}.so")).exp_only
+        doubles = ctypes.POINTER(ctypes.c_double)
+        value_in, value_out = ctypes.c_double(), ctypes.c_double()
+        arg, res = (doubles * 1)(ctypes.pointer(value_in)), (doubles * 1)(ctypes.pointer(value_out))
+        out = np.empty_like(arguments)
+        for k, a in enumerate(arguments):
+            value_in.value = a
+            assert function(arg, res, None, None, 0) == 0
+            out[k] = value_out.value
+        results.append(out)
+    assert results[0].tobytes() == results[1].tobytes()
+    assert results[1][0] == 1.0 and results[1][10] == 0.0  # exp(0) and exp(-746)

@@ -226,14 +226,14 @@ def _compiled_lower_bound(steps):
     import casadi as ca
 
     from fmu.cache import shared_library
-    from fmu.codegen import shared_subexpressions, without_argument_checks
+    from fmu.codegen import compiled_form, shared_subexpressions
     from fmu.controller_build import CONTROLLER_CFLAGS
 
     h = 1e-3
     function, z0 = _closed_loop_function(h)
     generator = ca.CodeGenerator("closed_loop.c", {"with_header": False})
     generator.add(shared_subexpressions(function))  # generated as the batch's own steps are
-    source = without_argument_checks(generator.dump())
+    source = compiled_form(generator.dump())
 
     def write(folder: Path) -> Path:
         unity = folder / "lower_bound.c"
