@@ -90,37 +90,60 @@ def _chunk_metrics(chunk, kind, fmu_path):
     return out
 
 
-def _run_all(jobs, kind, fmu_path, progress, pool=None, stop_requested=lambda: False):
-    """Every job (key, scenario) in chunks of STUDY_CHUNK runs, spread over the `pool`'s processes (None:
-    in this process)."""
-    from concurrent.futures import FIRST_COMPLETED, wait
+class _Runs:
+    """One stage's jobs (key, scenario), in chunks of STUDY_CHUNK runs of alike choices: sent to the `pool`'s
+    processes as they are added, so that a later stage's jobs can queue behind an earlier's before its results
+    are in (None: run in this process when collected). `progress(done, total)` counts the stage's `total` runs."""
 
-    from controller.symbolic import flags_of
+    def __init__(self, kind: str, fmu_path, total: int, progress=None, pool=None):
+        self.kind, self.fmu_path, self.total, self.progress, self.pool = kind, str(fmu_path), total, progress, pool
+        self.chunks, self.pending, self.done = [], {}, 0
 
-    # runs of one learning law and width law side by side: a batch of alike choices steps a specialized controller
-    jobs = sorted(jobs, key=lambda job: flags_of(job[1].controller_config(kind)))
-    chunks = [jobs[k:k + STUDY_CHUNK] for k in range(0, len(jobs), STUDY_CHUNK)]
-    out, done = {}, 0
-    if pool is None or len(chunks) == 1:
-        for chunk in chunks:
+    def add(self, jobs) -> None:
+        from controller.symbolic import flags_of
+
+        # runs of one learning law and width law side by side: a batch of alike choices steps a specialized
+        # controller (the choices read once per distinct controller table: a cell's seeds share one)
+        choices = {}
+
+        def flags(job):
+            table = tuple(sorted(job[1].controller.items()))
+            if table not in choices:
+                choices[table] = flags_of(job[1].controller_config(self.kind))
+            return choices[table]
+
+        jobs = sorted(jobs, key=flags)
+        chunks = [jobs[k:k + STUDY_CHUNK] for k in range(0, len(jobs), STUDY_CHUNK)]
+        if self.pool is None:
+            self.chunks.extend(chunks)
+        else:
+            self.pending.update({self.pool.submit(_chunk_metrics, chunk, self.kind, self.fmu_path): len(chunk)
+                                 for chunk in chunks})
+
+    def collect(self, stop_requested=lambda: False) -> dict:
+        """Every added job's results, key -> `_chunk_metrics`'s tuple; KeyboardInterrupt when stop_requested()."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        out = {}
+
+        def finished(results, n):
+            out.update(results)
+            self.done += n
+            if self.progress:
+                self.progress(self.done, self.total)
+
+        for chunk in self.chunks:
             if stop_requested():
                 raise KeyboardInterrupt
-            out.update(_chunk_metrics(chunk, kind, fmu_path))
-            done += len(chunk)
-            if progress:
-                progress(done, len(jobs))
+            finished(_chunk_metrics(chunk, self.kind, self.fmu_path), len(chunk))
+        self.chunks = []
+        while self.pending:
+            ready, _ = wait(self.pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            if stop_requested():  # SIGINT or SIGTERM turned into a request by the command
+                raise KeyboardInterrupt
+            for future in ready:
+                finished(future.result(), self.pending.pop(future))
         return out
-    pending = {pool.submit(_chunk_metrics, chunk, kind, str(fmu_path)): len(chunk) for chunk in chunks}
-    while pending:
-        finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-        if stop_requested():  # SIGINT or SIGTERM turned into a request by the command
-            raise KeyboardInterrupt
-        for future in finished:
-            out.update(future.result())
-            done += pending.pop(future)
-            if progress:
-                progress(done, len(jobs))
-    return out
 
 
 def _censored(ms, name, k, base):
@@ -199,15 +222,22 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
     if own_pool:
         pool = spawn_pool(workers)  # one pool for both stages: its workers start once
     try:
-        pid = _run_all([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
-                        for s in seed_list], "pid", fmu_path, report("PID"), pool, stop_requested)
+        pid_runs = _Runs("pid", fmu_path, len(conventional) * seeds, report("PID"), pool)
+        pid_runs.add([((n, r, d, s), _cell_scenario(base, n, r, d, "paper", 0.0, s)) for n, r, d in conventional
+                      for s in seed_list])
+        fnn_runs = _Runs("pid-fnn", fmu_path, len(conventional) * len(LEARNING_LAWS) * seeds, pool=pool)
+        # the laws without a dead zone queue behind PID at once: the workers never wait for the dead zones
+        fnn_runs.add([((*cell, law, s), _cell_scenario(base, *cell, law, 0.0, s)) for cell in conventional
+                      for law in LEARNING_LAWS if law != "dead-zone" for s in seed_list])
+        pid = pid_runs.collect(stop_requested)
+        fnn_runs.progress = report("PID + FNN")  # its rate counted from here, where its runs begin
         # The dead zone: DEAD_ZONE_FACTOR times the learning error's noise floor in the cell, i.e. the spread of
         # tau_c of PID alone over the last 2 s before the first reference change, averaged over the seeds.
         dead_zones = {cell: DEAD_ZONE_FACTOR * float(np.nanmean([pid[(*cell, s)][2] for s in seed_list]))
                       for cell in conventional}
-        fnn = _run_all([((*cell, law, s), _cell_scenario(base, *cell, law, dead_zones[cell], s))
-                        for cell in conventional for law in LEARNING_LAWS for s in seed_list], "pid-fnn", fmu_path,
-                       report("PID + FNN"), pool, stop_requested)
+        fnn_runs.add([((*cell, "dead-zone", s), _cell_scenario(base, *cell, "dead-zone", dead_zones[cell], s))
+                      for cell in conventional for s in seed_list])
+        fnn = fnn_runs.collect(stop_requested)
     except BaseException:  # Ctrl-C, SIGTERM or a failed batch: do not wait for the other batches
         if own_pool:
             stop_pool(pool)
