@@ -16,9 +16,12 @@ the sampling grid; Co-Simulation only.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
+import os
 import shutil
+import threading
 import time as _time
 from dataclasses import asdict
 from importlib import resources
@@ -35,7 +38,7 @@ from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_plant_fmu
 from .scenario import Scenario
 
-__all__ = ["BATCH_RUNS", "run_batch", "run_batches", "unpacked_plant"]
+__all__ = ["BATCH_RUNS", "kept_unpacked_plant", "run_batch", "run_batches", "unpacked_plant"]
 
 BATCH_RUNS = 64  # runs held at once by `run_batches`: about 1.7 MB of samples each for 15 s at 1 ms
 _STAGES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
@@ -91,11 +94,22 @@ def closed_loop_library(n_a: int, n_b: int, flags: tuple[bool, ...] | None = Non
     return function
 
 
-def _settings_of(config, known: dict) -> dict:
-    """asdict(config), computed once per distinct configuration in `known`."""
-    if config not in known:
-        known[config] = asdict(config)
-    return known[config]
+def _per_distinct(items, key, value) -> list:
+    """[value(item) for item in items], computed once per distinct key(item): a batch of seeds shares one
+    controller and one plant table, whose configuration, initial memory and settings are each made once."""
+    known = {}
+    out = []
+    for item in items:
+        k = key(item)
+        if k not in known:
+            known[k] = value(item)
+        out.append(known[k])
+    return out
+
+
+def _table_key(table: dict) -> str:
+    """A scenario table (numbers, strings, lists) as a key: repr of a float is exact, so equal text, equal values."""
+    return repr(sorted(table.items()))
 
 
 def _check_lockstep(scenarios):
@@ -150,9 +164,39 @@ def unpacked_plant(fmu_path):
     try:
         yield unpacked
     finally:
-        for plant in reversed(unpacked.opened):  # the first, whose function table the others use, last
-            plant.close()
-        shutil.rmtree(unpacked[1], ignore_errors=True)
+        _free(unpacked)
+
+
+def _free(unpacked: _UnpackedPlant) -> None:
+    for plant in reversed(unpacked.opened):  # the first, whose function table the others use, last
+        plant.close()
+    shutil.rmtree(unpacked[1], ignore_errors=True)
+
+
+_kept: dict = {}  # (path, size, mtime) -> the unpacked plant `kept_unpacked_plant` keeps for this process
+_kept_lock = threading.Lock()
+
+
+def kept_unpacked_plant(fmu_path) -> _UnpackedPlant:
+    """`unpacked_plant` for the life of this process: a worker process that runs task after task (a study's or a
+    sweep's chunks) checks and unpacks the FMU once and resets its instances instead of making new ones (about
+    0.4 ms a run). Per file version (path, size, modification time); freed when the process exits."""
+    path = os.path.abspath(fmu_path)
+    stat = os.stat(path)
+    key = (path, stat.st_size, stat.st_mtime_ns)
+    with _kept_lock:
+        if key not in _kept:
+            if not _kept:
+                atexit.register(_free_kept)
+            _kept[key] = _UnpackedPlant(check_plant_fmu(fmu_path, "cs"))
+        return _kept[key]
+
+
+def _free_kept() -> None:
+    with _kept_lock:
+        for unpacked in _kept.values():
+            _free(unpacked)
+        _kept.clear()
 
 
 def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
@@ -173,7 +217,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
         raise ValueError(f"run_batch: unknown columns {sorted(unknown)}; allowed: {_LOGS + STATE_COLUMNS}")
     kept = set(_LOGS + STATE_COLUMNS) if columns is None else set(columns)
     started = _time.perf_counter()
-    configs = [s.controller_config(kind) for s in scenarios]
+    configs = _per_distinct(scenarios, lambda s: _table_key(s.controller), lambda s: s.controller_config(kind))
     shape = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
     if len(shape) > 1:
         raise ConfigurationError(f"a batch needs one network shape (n_error_sets x n_error_rate_sets) for all runs; "
@@ -205,13 +249,13 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
         if sigmas[i]:
             noise[i] = noise_samples(s, sigmas[i])
             noise_kind[i] = _NOISE_KIND[s.noise_where]
-    zeta = np.array([s.initial_zeta() for s in scenarios])
+    zeta = np.array(_per_distinct(scenarios, lambda s: _table_key(s.plant), Scenario.initial_zeta))
     damping = {}  # step index -> [(run, zeta)]
     for i, s in enumerate(scenarios):
         for t, z in s.damping:
             damping.setdefault(int(round(t / h)), []).append((i, z))
-    z = np.array([initial_state(c) for c in configs])
-    p = np.array([settings_vector(c) for c in configs])
+    z = np.array(_per_distinct(configs, lambda c: c, initial_state))
+    p = np.array(_per_distinct(configs, lambda c: c, settings_vector))
     logs = {name: np.empty((n, stride)) for name in _LOGS if name in kept}
     state_log = np.empty((n, stride, len(STATE_COLUMNS))) if kept & set(STATE_COLUMNS) else None
     active = np.ones(n, dtype=np.uint8)
@@ -268,7 +312,7 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
             unpacked.idle.extend(plant for plant, how in zip(plants, ended) if how != 2)
     wall = _time.perf_counter() - started
     layout = state_layout(n_a, n_b)["max_abs_tau_rate"].start
-    settings = {}  # each distinct configuration's settings once (asdict copies deeply), a copy for each result
+    settings = _per_distinct(configs, lambda c: c, asdict)  # asdict copies deeply: once, a copy for each result
     results = []
     for i, s in enumerate(scenarios):
         rows = int(last[i]) + 1
@@ -280,7 +324,7 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
         rate = float(z[i, layout])
         held = rate < configs[i].learning_rate if configs[i].uses_fnn and rows >= 2 else None
         result = RunResult(scenario=s, kind=kind, mode="cs", columns=names, _rows=None, data=data,
-                           controller_settings=dict(_settings_of(configs[i], settings)), controller_step="compiled",
+                           controller_settings=dict(settings[i]), controller_step="compiled",
                            noise_std=sigmas[i],
                            noise_signal_power=powers[i], fmu_guid=fmu0.guid, wall_time=wall / n,
                            theorem1_condition_held=held, max_abs_tau_rate=rate)
@@ -302,8 +346,11 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
 def _instance(fmu_path, unpacked: _UnpackedPlant) -> PlantFMU:
     """A Co-Simulation instance of the unpacked plant: an idle one reset, else a new one sharing the function
     table of the first it made."""
-    if unpacked.idle:
+    try:  # a worker's threads may share one unpacked plant: take, do not look first
         plant = unpacked.idle.pop()
+    except IndexError:
+        pass
+    else:
         plant.reset()
         return plant
     plant = PlantFMU(fmu_path, "cs", unpacked=unpacked, sibling=unpacked.opened[0] if unpacked.opened else None)
@@ -311,12 +358,14 @@ def _instance(fmu_path, unpacked: _UnpackedPlant) -> PlantFMU:
     return plant
 
 
-def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS, columns: tuple[str, ...] | None = None):
+def run_batches(scenarios, kind: str, fmu_path, size: int = BATCH_RUNS, columns: tuple[str, ...] | None = None,
+                unpacked=None):
     """`run_batch` over any number of scenarios, `size` at a time: yields each result in order, and holds at most
-    one batch's samples (a caller that reduces each result to metrics needs memory for `size` runs, not all)."""
+    one batch's samples (a caller that reduces each result to metrics needs memory for `size` runs, not all).
+    `unpacked`: as `run_batch` takes it (`unpacked_plant`'s or `kept_unpacked_plant`'s); default: one for these."""
     scenarios = list(scenarios)
     if not scenarios:
         return
-    with unpacked_plant(fmu_path) as unpacked:
+    with contextlib.nullcontext(unpacked) if unpacked is not None else unpacked_plant(fmu_path) as shared:
         for start in range(0, len(scenarios), size):
-            yield from run_batch(scenarios[start:start + size], kind, fmu_path, columns=columns, unpacked=unpacked)
+            yield from run_batch(scenarios[start:start + size], kind, fmu_path, columns=columns, unpacked=shared)

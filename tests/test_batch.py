@@ -122,6 +122,40 @@ def test_instances_reused_across_batches_give_the_single_runs(fmu_path):
         _assert_same_runs(batch, [run(s, "pd", fmu_path, "cs") for s in part])
 
 
+_KEPT_PLANT = """
+import dataclasses, os, sys
+from cosim.batch import kept_unpacked_plant, run_batch
+from cosim.master import run
+from cosim.scenario import load_scenario
+fmu_path = sys.argv[1]
+nominal = dataclasses.replace(load_scenario("nominal"), stop_time=1.0)
+kept = kept_unpacked_plant(fmu_path)
+assert kept_unpacked_plant(fmu_path) is kept  # one per file version and process
+parts = [[nominal, dataclasses.replace(nominal, plant={"m_p": 1.5})],
+         [dataclasses.replace(nominal, initial={"theta_dot": 2.0}), nominal]]
+for part in parts:  # as a worker's tasks, one after the other
+    for batch, single in zip(run_batch(part, "pid-fnn", fmu_path, unpacked=kept), part):
+        alone = run(single, "pid-fnn", fmu_path, "cs")
+        assert all(batch.array(c).tobytes() == alone.array(c).tobytes() for c in alone.columns)
+assert len(kept.opened) == 2 and len(kept.idle) == 2  # the second task made none
+print(kept[1])
+"""
+
+
+def test_a_kept_unpacked_plant_serves_a_processs_tasks_and_goes_at_its_exit(fmu_path):
+    """kept_unpacked_plant (a worker process's FMU for all its tasks): one per file version, its instances reused
+    by the next task's batch with the single runs' results, its unpacked folder removed when the process exits."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    done = subprocess.run([sys.executable, "-c", _KEPT_PLANT, str(fmu_path)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    folder = Path(done.stdout.strip())
+    assert folder.name and not folder.exists()
+
+
 def test_a_diverging_run_does_not_stop_the_others(fmu_path):
     base = load_scenario("nominal")
     scenarios = [base, dataclasses.replace(base, controller={"k_d": 0.5})]

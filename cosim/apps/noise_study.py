@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..batch import BATCH_RUNS, run_batches
+from ..batch import BATCH_RUNS, kept_unpacked_plant, run_batches, unpacked_plant
 from ..metrics import (MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, TAIL_WINDOW, mean_interval,
                        noise_run_metrics)
 from ..results import atomic_write, table_bytes
@@ -71,11 +71,13 @@ def _cell_scenario(base: Scenario, snr: float, reading: str, derivative: str, le
     return dataclasses.replace(base, seed=seed, snr_db=snr, controller=controller, **READINGS[reading][0])
 
 
-def _chunk_metrics(chunk, kind, fmu_path):
+def _chunk_metrics(chunk, kind, fmu_path, unpacked=None):
     """One task's jobs, BATCH_RUNS at a time in lockstep: key -> (segment metrics, complete, spread of tau_c before
-    the first change, noise sigma)."""
+    the first change, noise sigma). `unpacked`: the FMU as `unpacked_plant` gives it; default, in a worker
+    process: `kept_unpacked_plant`'s, which the worker's later tasks reuse with its instances."""
     out = {}
-    runs = run_batches([s for _, s in chunk], kind, fmu_path, columns=("omega", "tau", "tau_c"))  # what is read here
+    runs = run_batches([s for _, s in chunk], kind, fmu_path, columns=("omega", "tau", "tau_c"),  # what is read here
+                       unpacked=unpacked if unpacked is not None else kept_unpacked_plant(fmu_path))
     for (key, scenario), result in zip(chunk, runs):
         t = result.array("time")
         if result.complete:
@@ -132,10 +134,12 @@ class _Runs:
             if self.progress:
                 self.progress(self.done, self.total)
 
-        for chunk in self.chunks:
-            if stop_requested():
-                raise KeyboardInterrupt
-            finished(_chunk_metrics(chunk, self.kind, self.fmu_path), len(chunk))
+        if self.chunks:
+            with unpacked_plant(self.fmu_path) as unpacked:  # in this process: freed when the stage is done
+                for chunk in self.chunks:
+                    if stop_requested():
+                        raise KeyboardInterrupt
+                    finished(_chunk_metrics(chunk, self.kind, self.fmu_path, unpacked), len(chunk))
         self.chunks = []
         while self.pending:
             ready, _ = wait(self.pending, timeout=1.0, return_when=FIRST_COMPLETED)

@@ -275,27 +275,26 @@ def run_case(study: Study, overrides: dict, fmu_bytes: bytes, fmu_label: str, sa
 def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, fmu_label: str, save_run: bool) -> list[dict]:
     """Run a chunk of lockstep-compatible cases on a worker, BATCH_RUNS at a time, each batch reduced to its
     outcomes before the next starts (so a chunk of any size holds at most BATCH_RUNS runs' samples)."""
-    from ..batch import BATCH_RUNS, run_batch, unpacked_plant
+    from ..batch import BATCH_RUNS, kept_unpacked_plant, run_batch
 
     fmu_path = _worker_fmu(fmu_bytes)
     outcomes = []
-    with contextlib.ExitStack() as stack:
-        try:  # checked and unpacked once for the chunk's batches
-            unpacked = stack.enter_context(unpacked_plant(fmu_path))
-        except Exception:  # a refused FMU: each case alone, recorded with the reason
-            return [o for overrides in chunk for o in run_case(study, overrides, fmu_bytes, fmu_label, save_run)]
-        for start in range(0, len(chunk), BATCH_RUNS):
-            part = chunk[start:start + BATCH_RUNS]
-            try:
-                results = run_batch([case_scenario(study, overrides) for overrides in part], study.controller,
-                                    fmu_path, columns=None if save_run else CASE_ROW_COLUMNS, unpacked=unpacked)
-            except Exception:  # e.g. an instance the FMU refused: run the cases alone, each recorded on its own
-                for overrides in part:
-                    outcomes.extend(run_case(study, overrides, fmu_bytes, fmu_label, save_run))
-                continue
-            outcomes.extend(_outcome(study, overrides, result, fmu_path, fmu_label, save_run)
-                            for overrides, result in zip(part, results))
-            del results
+    try:  # checked and unpacked once for the worker's chunks, whose batches reuse its instances
+        unpacked = kept_unpacked_plant(fmu_path)
+    except Exception:  # a refused FMU: each case alone, recorded with the reason
+        return [o for overrides in chunk for o in run_case(study, overrides, fmu_bytes, fmu_label, save_run)]
+    for start in range(0, len(chunk), BATCH_RUNS):
+        part = chunk[start:start + BATCH_RUNS]
+        try:
+            results = run_batch([case_scenario(study, overrides) for overrides in part], study.controller,
+                                fmu_path, columns=None if save_run else CASE_ROW_COLUMNS, unpacked=unpacked)
+        except Exception:  # e.g. an instance the FMU refused: run the cases alone, each recorded on its own
+            for overrides in part:
+                outcomes.extend(run_case(study, overrides, fmu_bytes, fmu_label, save_run))
+            continue
+        outcomes.extend(_outcome(study, overrides, result, fmu_path, fmu_label, save_run)
+                        for overrides, result in zip(part, results))
+        del results
     return outcomes
 
 
