@@ -76,16 +76,30 @@ def sanitizer_runtime() -> str:
     return path
 
 
+def unpacked_for_fmpy(path) -> str:
+    """The FMU extracted for FMPy's own classes (FMU2Slave, FMU2Model), into a folder removed when the test
+    process exits (the instances may live as long)."""
+    import atexit
+    import shutil
+    import tempfile
+
+    from fmpy import extract
+
+    folder = tempfile.mkdtemp(prefix="sr-test-fmu-")
+    atexit.register(shutil.rmtree, folder, True)
+    return extract(str(path), unzipdir=folder)
+
+
 def initialized_slave(path, instance_name: str, values: dict, keep: list):
     """A Co-Simulation FMU through FMPy's FMU2Slave, initialized with `values` (name -> value) set in
     initialization mode; returns (fmu, value references by name). `keep` holds the logger callbacks alive."""
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     from cosim.fmu_host import logging_callbacks
 
     md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unpacked_for_fmpy(path), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=instance_name)
     keep.append(logging_callbacks([]))
     fmu.instantiate(callbacks=keep[-1])

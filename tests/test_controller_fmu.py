@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
@@ -23,7 +23,7 @@ from cosim.fmu_host import logging_callbacks
 from cosim.scenario import load_scenario
 from fmu.controller_model import INPUT_NAMES, OUTPUT_NAMES, controller_model, parameter_values
 from tests.helpers import CONTROLLER_CASES as CASES
-from tests.helpers import closed_loop_inputs
+from tests.helpers import closed_loop_inputs, unpacked_for_fmpy
 
 
 @pytest.fixture(scope="session")
@@ -42,7 +42,7 @@ class Driven:
     def __init__(self, path, config):
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path)),
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unpacked_for_fmpy(path),
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="c")
         self.messages = []
         self.callbacks = logging_callbacks(self.messages)  # FMPy's default logger prints; ours keeps
@@ -144,7 +144,7 @@ def test_the_fmu_checks_its_parameters_and_interface(controller_fmu):
         driven.fmu.setReal([driven.vr["fnn.consequent[1,1]"]], [1.0])
     assert "cannot be set" in driven.messages[-1]
     md = read_model_description(str(controller_fmu))
-    fresh = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(controller_fmu)), modelIdentifier="FNNController",
+    fresh = FMU2Slave(guid=md.guid, unzipDirectory=unpacked_for_fmpy(controller_fmu), modelIdentifier="FNNController",
                       instanceName="d")
     messages = []
     callbacks = logging_callbacks(messages)
@@ -162,7 +162,7 @@ def test_the_fmu_checks_its_parameters_and_interface(controller_fmu):
     assert fresh.getReal([driven.vr["uses_fnn"], driven.vr["k_p"]]) == [1.0, 1.0]
     from fmpy.fmi2 import FMU2Model
 
-    model_exchange = FMU2Model(guid=md.guid, unzipDirectory=extract(str(controller_fmu)),
+    model_exchange = FMU2Model(guid=md.guid, unzipDirectory=unpacked_for_fmpy(controller_fmu),
                                modelIdentifier="FNNController", instanceName="e")
     with pytest.raises(Exception, match="Failed to instantiate"):  # Co-Simulation only
         model_exchange.instantiate(callbacks=logging_callbacks(messages))
