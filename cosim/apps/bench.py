@@ -176,19 +176,22 @@ double bench_loop(long steps, double h, double *z, int nz, double *seconds) {
 
 
 COMPILED_ROW = "(e) compiled lower bound (the closed loop as one generated function, looped in C)"
+RUNTIME_COMPILED_ROW = "(e2) the same with the settings and plant parameters as run-time values, as a batch keeps them"
 BATCH_ROW = "(g) batch of {n} runs in lockstep (CS), per run, every column kept"
 METRICS_BATCH_ROW = "(g2) the same batch keeping what a sweep's metrics read (omega, tau_c, tau_n)"
 
 
-def _closed_loop_function(h: float):
+def _closed_loop_function(h: float, runtime_values: bool = False):
     """One sampling period of the nominal PID + FNN loop as one CasADi Function (z, reference) -> z', z the plant's
     states then the controller's memory: the batch's two definitions inlined into one expression, the
     controller step of `controller.symbolic` and the plant FMU's ODE of `fmu.plant` stepped by RK4 as the FMU's
-    doStep does (its step t_k+1 - t_k an input, as the master's grid gives it). Returns it and the z it starts
-    from."""
+    doStep does (its step t_k+1 - t_k an input, as the master's grid gives it). Every setting and plant
+    parameter is folded in as a constant; with `runtime_values`, they are read from the end of z instead (carried
+    unchanged), as a batch keeps them, and only the choices are fixed (the batch's specialized step). Returns
+    it and the z it starts from."""
     import casadi as ca
 
-    from controller.symbolic import initial_state, settings_vector, state_size, step_function
+    from controller.symbolic import flags_of, initial_state, settings_vector, state_size, step_function
     from cosim.scenario import load_scenario
     from fmu.plant import plant_functions
     from fmu.variables import DAMPING_INPUT, PHYSICAL_PARAMETERS
@@ -196,16 +199,22 @@ def _closed_loop_function(h: float):
 
     scenario = load_scenario("nominal")
     config = scenario.controller_config("pid-fnn")
-    step = step_function(config.n_error_sets, config.n_error_rate_sets)
+    step = step_function(config.n_error_sets, config.n_error_rate_sets,
+                         flags=flags_of(config) if runtime_values else None)
     ode = plant_functions()["model_ode"]
-    p_controller = ca.DM(settings_vector(config))
     plant = RobotParameters(**scenario.plant)
-    p_plant = ca.DM([getattr(plant, name) for name in PHYSICAL_PARAMETERS])
+    settings = settings_vector(config)
+    parameters = [getattr(plant, name) for name in PHYSICAL_PARAMETERS]
     zeta = getattr(plant, DAMPING_INPUT)
     n_z = state_size(config.n_error_sets, config.n_error_rate_sets)
-    z = ca.SX.sym("z", 4 + n_z)
+    carried = len(settings) + len(parameters) if runtime_values else 0
+    z = ca.SX.sym("z", 4 + n_z + carried)
     reference = ca.SX.sym("reference")
-    x, memory = z[:4], z[4:]
+    x, memory = z[:4], z[4:4 + n_z]
+    if runtime_values:
+        p_controller, p_plant = z[4 + n_z:4 + n_z + len(settings)], z[4 + n_z + len(settings):]
+    else:
+        p_controller, p_plant = ca.DM(settings), ca.DM(parameters)
     z_next, tau = step(memory, reference, x[2], h, p_controller)[:2]  # the SX Function inlined
     u = ca.vertcat(tau, zeta)
     plant_step = ca.SX.sym("plant_step")  # t_k+1 - t_k on the grid k h, as the master's doStep gets it
@@ -214,11 +223,12 @@ def _closed_loop_function(h: float):
     k3 = ode(x + 0.5 * plant_step * k2, u, p_plant)
     k4 = ode(x + plant_step * k3, u, p_plant)
     x_next = x + plant_step / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return ca.Function("closed_loop", [z, reference, plant_step], [ca.vertcat(x_next, z_next)]), \
-        [0.0] * 4 + initial_state(config)
+    kept = [p_controller, p_plant] if runtime_values else []
+    start = [0.0] * 4 + initial_state(config) + (settings + parameters if runtime_values else [])
+    return ca.Function("closed_loop", [z, reference, plant_step], [ca.vertcat(x_next, z_next, *kept)]), start
 
 
-def _compiled_lower_bound(steps):
+def _compiled_lower_bound(steps, runtime_values: bool = False):
     """The compiled closed loop (`_closed_loop_function` looped by `_LOWER_BOUND_LOOP`) from the build cache:
     go() -> (seconds, final omega)."""
     import ctypes
@@ -230,7 +240,7 @@ def _compiled_lower_bound(steps):
     from fmu.controller_build import CONTROLLER_CFLAGS
 
     h = 1e-3
-    function, z0 = _closed_loop_function(h)
+    function, z0 = _closed_loop_function(h, runtime_values)
     generator = ca.CodeGenerator("closed_loop.c", {"with_header": False})
     generator.add(shared_subexpressions(function))  # generated as the batch's own steps are
     source = compiled_form(generator.dump())
@@ -240,8 +250,8 @@ def _compiled_lower_bound(steps):
         unity.write_text(source + _LOWER_BOUND_LOOP)
         return unity
 
-    library = ctypes.CDLL(str(shared_library("bench_lower_bound", [source, _LOWER_BOUND_LOOP], write,
-                                             CONTROLLER_CFLAGS)))
+    name = "bench_runtime_values" if runtime_values else "bench_lower_bound"
+    library = ctypes.CDLL(str(shared_library(name, [source, _LOWER_BOUND_LOOP], write, CONTROLLER_CFLAGS)))
     loop = library.bench_loop
     loop.restype = ctypes.c_double
     doubles = ctypes.POINTER(ctypes.c_double)
@@ -338,6 +348,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
     batch = [dataclasses.replace(scenario, controller={"learning_rate": 50.0 + i}) for i in range(batch_size)]
     run_batch(batch[:2], "pid-fnn", fmu_path)  # and the batch's closed loop
     go_compiled = _compiled_lower_bound(steps)
+    go_runtime_values = _compiled_lower_bound(steps, runtime_values=True)
     yardstick_env = users_environment()  # the yardsticks run as a user's own script would
     results = {}
 
@@ -360,6 +371,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
         "(c2) the same controller on NumPy arrays": _timed(_numpy_controller_alone(steps)),
         "(d) loop over the CasADi ODE Function": keep("casadi", _casadi_loop(steps)),
         COMPILED_ROW: lambda: go_compiled()[0],
+        RUNTIME_COMPILED_ROW: lambda: go_runtime_values()[0],
         BATCH_ROW.format(n=batch_size): lambda: _timed(lambda: run_batch(batch, "pid-fnn", fmu_path))() / batch_size,
         METRICS_BATCH_ROW: lambda: _timed(
             lambda: run_batch(batch, "pid-fnn", fmu_path, columns=CASE_ROW_COLUMNS))() / batch_size,
@@ -368,7 +380,7 @@ def run_benchmark(fmu_path, repeats: int = 3, stream=sys.stdout, sweep_cases: in
                                                              ).stdout.split(",")[-1].split()[0]),
     }
     step_times = interleaved(per_step, repeats)
-    results["compiled"] = go_compiled()
+    results["compiled"], results["runtime_values"] = go_compiled(), go_runtime_values()
 
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run.csv"
@@ -434,8 +446,9 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
 
     line()
     line(f"batch per run-step: {vs(batch_name, COMPILED_ROW)} the compiled lower bound with every column kept (g), "
-         f"{vs(METRICS_BATCH_ROW, COMPILED_ROW)} keeping a sweep's columns (g2); throughput "
-         f"{vs_single[0]:.1f} x a single CS run's [{vs_single[1]:.1f}-{vs_single[2]:.1f}]")
+         f"{vs(METRICS_BATCH_ROW, COMPILED_ROW)} keeping a sweep's columns (g2); against (e2), the same loop with "
+         f"run-time settings: {vs(batch_name, RUNTIME_COMPILED_ROW)} (g), "
+         f"{vs(METRICS_BATCH_ROW, RUNTIME_COMPILED_ROW)} (g2); throughput {vs_single[0]:.1f} x a single CS run's [{vs_single[1]:.1f}-{vs_single[2]:.1f}]")
     line()
     line("| whole process | seconds | ratio, paired per round |")
     line("| --- | --- | --- |")
@@ -469,8 +482,9 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
         line("| `spherebot sweep` rows | - | need the 'sweep' extra: pip install 'spherebot-cosim[sweep]' |")
     me, cs, casadi_omega, compiled = results["me"], results["cs"], results["casadi"], results["compiled"]
     line()
-    line(f"final omega: ME {me.rows[-1][2]:.12f}, CS {cs.rows[-1][2]:.12f}, CasADi loop {casadi_omega:.12f}, "
-         f"compiled {compiled[1]:.12f} rad/s")
+    line(f"final omega [rad/s], every digit: ME {me.rows[-1][2]!r}, CS {cs.rows[-1][2]!r}, CasADi loop "
+         f"{casadi_omega!r}, compiled {compiled[1]!r} (its constants folded in: CasADi simplifies, not the run's "
+         f"operations), with run-time values {results['runtime_values'][1]!r}")
     return {"per_step": {k: _median(v) / steps for k, v in step_times.items()},
             "processes": {k: _median(v) for k, v in process_times.items()},
             "batch_vs_compiled": vs_compiled[0], "batch_speedup": vs_single[0]}
