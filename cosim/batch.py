@@ -177,10 +177,12 @@ _kept: dict = {}  # (path, size, mtime) -> the unpacked plant `kept_unpacked_pla
 _kept_lock = threading.Lock()
 
 
-def kept_unpacked_plant(fmu_path) -> _UnpackedPlant:
+def kept_unpacked_plant(fmu_path, inside=None) -> _UnpackedPlant:
     """`unpacked_plant` for the life of this process: a worker process that runs task after task (a study's or a
     sweep's chunks) checks and unpacks the FMU once and resets its instances instead of making new ones (about
-    0.4 ms a run). Per file version (path, size, modification time); freed when the process exits."""
+    0.4 ms a run). Per file version (path, size, modification time); freed when the process exits. `inside`: the
+    folder to unpack into (default: the system's temporary folder); a Dask worker's own, which Dask clears even
+    after the worker was killed, keeps a killed worker's copy from staying behind."""
     path = os.path.abspath(fmu_path)
     stat = os.stat(path)
     key = (path, stat.st_size, stat.st_mtime_ns)
@@ -188,7 +190,7 @@ def kept_unpacked_plant(fmu_path) -> _UnpackedPlant:
         if key not in _kept:
             if not _kept:
                 atexit.register(_free_kept)
-            _kept[key] = _UnpackedPlant(check_plant_fmu(fmu_path, "cs"))
+            _kept[key] = _UnpackedPlant(check_plant_fmu(fmu_path, "cs", inside))
         return _kept[key]
 
 

@@ -99,9 +99,10 @@ def safe_extract(path: Path, target: Path) -> None:
                     dst.write(block)
 
 
-def unpack_fmu(path: Path) -> str:
-    """A fresh temporary folder with the FMU safely unpacked into it."""
-    folder = tempfile.mkdtemp(prefix="spherebot-run-")
+def unpack_fmu(path: Path, inside=None) -> str:
+    """A fresh temporary folder with the FMU safely unpacked into it, in the folder `inside` (default: the system's
+    temporary folder)."""
+    folder = tempfile.mkdtemp(prefix="spherebot-run-", dir=inside)
     try:
         safe_extract(Path(path), Path(folder))
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
@@ -123,13 +124,14 @@ def served_verified(path: Path) -> bool:
         return False
 
 
-def check_fmu(path, check) -> tuple:
+def check_fmu(path, check, inside=None) -> tuple:
     """(model_description, folder): the FMU's archive and description read safely, its description checked by
-    `check(md, path)` (a model's own rules), the FMU unpacked once. Its binary is tried in a child process
-    first, unless it is a cache entry whose seal was checked (`served_verified`)."""
+    `check(md, path)` (a model's own rules), the FMU unpacked once (into a new folder in `inside`, by default the
+    system's temporary folder). Its binary is tried in a child process first, unless it is a cache entry whose
+    seal was checked (`served_verified`)."""
     md = read_model_description(Path(path))
     check(md, Path(path))
-    folder = unpack_fmu(Path(path))
+    folder = unpack_fmu(Path(path), inside)
     if not served_verified(Path(path)):
         try:
             probe_binary(md, folder, Path(path))

@@ -27,9 +27,10 @@ def check_model_description(md, path: Path, mode: str) -> None:
         raise FMUError(f"{path}: has no {'Model Exchange' if mode == 'me' else 'Co-Simulation'} interface")
 
 
-def check_plant_fmu(path, mode: str = "cs") -> tuple:
-    """(model_description, folder): `fmu_host.check_fmu` with the plant's rules (`check_model_description`)."""
-    return check_fmu(path, lambda md, p: check_model_description(md, p, mode))
+def check_plant_fmu(path, mode: str = "cs", inside=None) -> tuple:
+    """(model_description, folder): `fmu_host.check_fmu` with the plant's rules (`check_model_description`),
+    unpacked into a new folder in `inside` (default: the system's temporary folder)."""
+    return check_fmu(path, lambda md, p: check_model_description(md, p, mode), inside)
 
 
 class PlantFMU(FMUInstance):

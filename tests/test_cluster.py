@@ -98,7 +98,8 @@ class Cluster:
         command = " ".join(f"'{a}'" for a in [sys.executable, "-m", "dask", "worker", self.address, "--nworkers", "1",
                                               "--nthreads", "1", "--no-dashboard", "--name", name,
                                               *self._tls_flags()])
-        env = dict(os.environ, SPHEREBOT_CACHE_DIR=str(home / "cache"))
+        (home / "tmp").mkdir()  # its own temporary folder, as on another machine
+        env = dict(os.environ, SPHEREBOT_CACHE_DIR=str(home / "cache"), TMPDIR=str(home / "tmp"))
         worker = subprocess.Popen(["unshare", "-m", "sh", "-c", f"{mounts} && cd '{home}' && exec {command}"],
                                   cwd=home, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   start_new_session=True)
@@ -205,6 +206,9 @@ def test_a_worker_killed_mid_chunk_loses_no_case(tmp_path, client_dir):
         _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     assert_every_case_in_the_client(client_dir)
+    # the FMU a worker keeps unpacked lies in Dask's folder for the worker, which Dask clears, not loose in the
+    # machine's temporary folder
+    assert not list((tmp_path / "worker0" / "tmp").glob("spherebot-*"))
 
 
 def _certificates(folder: Path):

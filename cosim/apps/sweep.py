@@ -28,6 +28,7 @@ or two-axis grid.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import hashlib
 import itertools
@@ -35,6 +36,7 @@ import json
 import math
 import os
 import random
+import shutil
 import sys
 import tomllib
 from pathlib import Path
@@ -208,8 +210,9 @@ def _worker_fmu(fmu_bytes: bytes) -> str:
             from distributed import get_worker
 
             folder = tempfile.mkdtemp(prefix="spherebot-fmu-", dir=get_worker().local_directory)
-        except (ImportError, ValueError, AttributeError):
+        except (ImportError, ValueError, AttributeError):  # not on a Dask worker: removed when this process exits
             folder = tempfile.mkdtemp(prefix="spherebot-worker-")
+            atexit.register(shutil.rmtree, folder, True)
         target = os.path.join(folder, "SphericalRobot.fmu")
         with open(target, "wb") as f:
             f.write(fmu_bytes)
@@ -280,7 +283,7 @@ def run_chunk(study: Study, chunk: list[dict], fmu_bytes: bytes, fmu_label: str,
     fmu_path = _worker_fmu(fmu_bytes)
     outcomes = []
     try:  # checked and unpacked once for the worker's chunks, whose batches reuse its instances
-        unpacked = kept_unpacked_plant(fmu_path)
+        unpacked = kept_unpacked_plant(fmu_path, inside=os.path.dirname(fmu_path))  # the worker's own folder
     except Exception:  # a refused FMU: each case alone, recorded with the reason
         return [o for overrides in chunk for o in run_case(study, overrides, fmu_bytes, fmu_label, save_run)]
     for start in range(0, len(chunk), BATCH_RUNS):
@@ -520,8 +523,6 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
         print(summary, file=stream)
     interrupted = False
     if todo:
-        import shutil
-
         from ..plant_fmu import check_plant_fmu
         from . import cluster as clusters
         from .style import prepare_figures
