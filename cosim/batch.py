@@ -36,7 +36,7 @@ from .master import (OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, referen
                      result_columns, signal_power)
 from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_plant_fmu
-from .scenario import Scenario
+from .scenario import Scenario, table_key
 
 __all__ = ["BATCH_RUNS", "kept_unpacked_plant", "run_batch", "run_batches", "unpacked_plant"]
 
@@ -105,11 +105,6 @@ def _per_distinct(items, key, value) -> list:
             known[k] = value(item)
         out.append(known[k])
     return out
-
-
-def _table_key(table: dict) -> str:
-    """A scenario table (numbers, strings, lists) as a key: repr of a float is exact, so equal text, equal values."""
-    return repr(sorted(table.items()))
 
 
 def _check_lockstep(scenarios):
@@ -219,7 +214,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
         raise ValueError(f"run_batch: unknown columns {sorted(unknown)}; allowed: {_LOGS + STATE_COLUMNS}")
     kept = set(_LOGS + STATE_COLUMNS) if columns is None else set(columns)
     started = _time.perf_counter()
-    configs = _per_distinct(scenarios, lambda s: _table_key(s.controller), lambda s: s.controller_config(kind))
+    configs = _per_distinct(scenarios, lambda s: table_key(s.controller), lambda s: s.controller_config(kind))
     shape = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
     if len(shape) > 1:
         raise ConfigurationError(f"a batch needs one network shape (n_error_sets x n_error_rate_sets) for all runs; "
@@ -251,7 +246,7 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
         if sigmas[i]:
             noise[i] = noise_samples(s, sigmas[i])
             noise_kind[i] = _NOISE_KIND[s.noise_where]
-    zeta = np.array(_per_distinct(scenarios, lambda s: _table_key(s.plant), Scenario.initial_zeta))
+    zeta = np.array(_per_distinct(scenarios, lambda s: table_key(s.plant), Scenario.initial_zeta))
     damping = {}  # step index -> [(run, zeta)]
     for i, s in enumerate(scenarios):
         for t, z in s.damping:

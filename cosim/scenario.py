@@ -30,7 +30,7 @@ from fmu.variables import PARAMETERS as _FMU_PARAMETERS
 from .errors import ConfigurationError, read_user_text
 from .noise import NOISE_WHERE, SNR_OF
 
-__all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario"]
+__all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario", "table_key"]
 
 BUILT_IN_SCENARIOS = ("nominal", "noisy", "damping-steps")
 STATE_KEYS = ("theta", "alpha", "theta_dot", "alpha_dot")
@@ -120,6 +120,12 @@ class Scenario:
                 "reference": [list(s) for s in self.reference], "damping": [list(s) for s in self.damping],
                 "snr_db": self.snr_db, "seed": self.seed, "noise_where": self.noise_where,
                 "noise_snr_of": self.noise_snr_of, "noise_hold": self.noise_hold, "controller": dict(self.controller)}
+
+
+def table_key(table: dict) -> str:
+    """A scenario's table (its controller or plant settings: numbers, strings, lists) as a dictionary key, for work
+    done once per distinct table: repr of a float is exact, so equal text means equal values."""
+    return repr(sorted(table.items()))
 
 
 def _suggest(word: str, choices) -> str:

@@ -31,7 +31,7 @@ from ..batch import BATCH_RUNS, kept_unpacked_plant, run_batches, unpacked_plant
 from ..metrics import (MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, TAIL_WINDOW, mean_interval,
                        noise_run_metrics)
 from ..results import atomic_write, table_bytes
-from ..scenario import Scenario, load_scenario
+from ..scenario import Scenario, load_scenario, table_key
 
 __all__ = ["READINGS", "DERIVATIVES", "LEARNING_LAWS", "COMPARED", "compare_runs", "noise_study", "verdict_over_levels",
            "write_noise_study"]
@@ -109,7 +109,7 @@ class _Runs:
         choices = {}
 
         def flags(job):
-            table = tuple(sorted(job[1].controller.items()))
+            table = table_key(job[1].controller)
             if table not in choices:
                 choices[table] = flags_of(job[1].controller_config(self.kind))
             return choices[table]
