@@ -1,10 +1,13 @@
 """Parameter studies on Dask: expansion, validation, a LocalCluster run, resuming, interrupting."""
 
+import contextlib
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -71,7 +74,15 @@ def test_sweep_on_a_local_cluster_resumes(study_dir, fmu_path):
     out = study_dir / "results"
     args = ["sweep", str(study_dir / "study.toml"), "--out", str(out), "--workers", "2", "--fmu", str(fmu_path),
             "--save-runs"]
-    assert main(args) == 0
+    with contextlib.ExitStack() as stack:
+        with contextlib.suppress(OSError):  # Dask's default dashboard port taken, as by a user's own cluster
+            taken = stack.enter_context(socket.socket())
+            taken.bind(("127.0.0.1", 8787))
+            taken.listen()
+        caught = stack.enter_context(warnings.catch_warnings(record=True))
+        warnings.simplefilter("always")
+        assert main(args) == 0
+    assert not [w for w in caught if "8787" in str(w.message)]  # the sweep's cluster took a free port, silently
     frame = pd.read_csv(out / "metrics.csv")
     assert len(frame) == 8 and frame["complete"].all()
     assert set(pd.read_parquet(out / "metrics.parquet")["case"]) == set(frame["case"])

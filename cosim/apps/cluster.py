@@ -110,8 +110,10 @@ def connect(scheduler: str | None, workers: int | None, security, stream):
         # the cluster's loop thread starts the workers, restarted ones too
         with children_deaf_to_ctrl_c(), dask.config.set({**LOCAL_CLUSTER_CONFIG,
                                                           "distributed.nanny.pre-spawn-environ": environ}):
+            # the scheduler's HTTP server (dashboard, health) on a free local port: Dask's 8787 may be another
+            # cluster's, and it would warn that it took another port
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None)
+                                   host="127.0.0.1", dashboard_address="127.0.0.1:0")
         return Client(cluster), cluster
     protocol = scheduler.split("://", 1)[0] if "://" in scheduler else "tcp"
     if protocol not in ("tcp", "tls"):
