@@ -36,7 +36,7 @@ from .master import (OMEGA_BOUND, OMEGA_STATE, STATE_COLUMNS, RunResult, referen
                      result_columns, signal_power)
 from .noise import noise_samples, noise_std
 from .plant_fmu import PlantFMU, check_plant_fmu
-from .scenario import Scenario, table_key
+from .scenario import Scenario, per_distinct, table_key
 
 __all__ = ["BATCH_RUNS", "kept_unpacked_plant", "run_batch", "run_batches", "unpacked_plant"]
 
@@ -92,19 +92,6 @@ def closed_loop_library(n_a: int, n_b: int, flags: tuple[bool, ...] | None = Non
     function.restype = ctypes.c_int
     function.argtypes = [ctypes.POINTER(_Batch), ctypes.c_int, ctypes.c_int]
     return function
-
-
-def _per_distinct(items, key, value) -> list:
-    """[value(item) for item in items], computed once per distinct key(item): a batch of seeds shares one
-    controller and one plant table, whose configuration, initial memory and settings are each made once."""
-    known = {}
-    out = []
-    for item in items:
-        k = key(item)
-        if k not in known:
-            known[k] = value(item)
-        out.append(known[k])
-    return out
 
 
 def _check_lockstep(scenarios):
@@ -214,7 +201,7 @@ def run_batch(scenarios: list[Scenario], kind: str, fmu_path, progress=None,
         raise ValueError(f"run_batch: unknown columns {sorted(unknown)}; allowed: {_LOGS + STATE_COLUMNS}")
     kept = set(_LOGS + STATE_COLUMNS) if columns is None else set(columns)
     started = _time.perf_counter()
-    configs = _per_distinct(scenarios, lambda s: table_key(s.controller), lambda s: s.controller_config(kind))
+    configs = per_distinct(scenarios, lambda s: table_key(s.controller), lambda s: s.controller_config(kind))
     shape = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
     if len(shape) > 1:
         raise ConfigurationError(f"a batch needs one network shape (n_error_sets x n_error_rate_sets) for all runs; "
@@ -231,13 +218,8 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
     (n_a, n_b), = {(c.n_error_sets, c.n_error_rate_sets) for c in configs}
     h, n_steps = scenarios[0].step, scenarios[0].steps
     stride = n_steps + 1
-    reference = np.empty((n, stride))
-    sampled = {}  # each distinct schedule sampled once (a batch of seeds has one)
-    for i, s in enumerate(scenarios):
-        schedule = tuple(s.reference)
-        if schedule not in sampled:
-            sampled[schedule] = reference_samples(s.reference, h, n_steps)
-        reference[i] = sampled[schedule]
+    reference = np.array(per_distinct(scenarios, lambda s: tuple(s.reference),
+                                      lambda s: reference_samples(s.reference, h, n_steps)))
     powers = _signal_powers(scenarios, kind, fmu_path, unpacked)
     sigmas = [noise_std(s, powers[i]) for i, s in enumerate(scenarios)]
     noise = np.zeros((n, stride))
@@ -246,13 +228,13 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
         if sigmas[i]:
             noise[i] = noise_samples(s, sigmas[i])
             noise_kind[i] = _NOISE_KIND[s.noise_where]
-    zeta = np.array(_per_distinct(scenarios, lambda s: table_key(s.plant), Scenario.initial_zeta))
+    zeta = np.array(per_distinct(scenarios, lambda s: table_key(s.plant), Scenario.initial_zeta))
     damping = {}  # step index -> [(run, zeta)]
     for i, s in enumerate(scenarios):
         for t, z in s.damping:
             damping.setdefault(int(round(t / h)), []).append((i, z))
-    z = np.array(_per_distinct(configs, lambda c: c, initial_state))
-    p = np.array(_per_distinct(configs, lambda c: c, settings_vector))
+    z = np.array(per_distinct(configs, lambda c: c, initial_state))
+    p = np.array(per_distinct(configs, lambda c: c, settings_vector))
     logs = {name: np.empty((n, stride)) for name in _LOGS if name in kept}
     state_log = np.empty((n, stride, len(STATE_COLUMNS))) if kept & set(STATE_COLUMNS) else None
     active = np.ones(n, dtype=np.uint8)
@@ -309,7 +291,7 @@ def _run_batch(scenarios, kind, fmu_path, progress, kept, configs, unpacked, sta
             unpacked.idle.extend(plant for plant, how in zip(plants, ended) if how != 2)
     wall = _time.perf_counter() - started
     layout = state_layout(n_a, n_b)["max_abs_tau_rate"].start
-    settings = _per_distinct(configs, lambda c: c, asdict)  # asdict copies deeply: once, a copy for each result
+    settings = per_distinct(configs, lambda c: c, asdict)  # asdict copies deeply: once, a copy for each result
     results = []
     for i, s in enumerate(scenarios):
         rows = int(last[i]) + 1

@@ -30,7 +30,7 @@ from fmu.variables import PARAMETERS as _FMU_PARAMETERS
 from .errors import ConfigurationError, read_user_text
 from .noise import NOISE_WHERE, SNR_OF
 
-__all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario", "table_key"]
+__all__ = ["BUILT_IN_SCENARIOS", "Scenario", "load_scenario", "parse_scenario", "per_distinct", "table_key"]
 
 BUILT_IN_SCENARIOS = ("nominal", "noisy", "damping-steps")
 STATE_KEYS = ("theta", "alpha", "theta_dot", "alpha_dot")
@@ -120,6 +120,19 @@ class Scenario:
                 "reference": [list(s) for s in self.reference], "damping": [list(s) for s in self.damping],
                 "snr_db": self.snr_db, "seed": self.seed, "noise_where": self.noise_where,
                 "noise_snr_of": self.noise_snr_of, "noise_hold": self.noise_hold, "controller": dict(self.controller)}
+
+
+def per_distinct(items, key, value) -> list:
+    """[value(item) for item in items], computed once per distinct key(item): what a batch of seeds or a study's
+    cell computes once for its shared controller, plant or reference (`table_key` keys a table)."""
+    known = {}
+    out = []
+    for item in items:
+        k = key(item)
+        if k not in known:
+            known[k] = value(item)
+        out.append(known[k])
+    return out
 
 
 def table_key(table: dict) -> str:

@@ -31,7 +31,7 @@ from ..batch import BATCH_RUNS, kept_unpacked_plant, run_batches, unpacked_plant
 from ..metrics import (MOVING_AVERAGE_WINDOW, NOISE_METRIC_NAMES, NOISE_SETTLING_BAND, TAIL_WINDOW, mean_interval,
                        noise_run_metrics)
 from ..results import atomic_write, table_bytes
-from ..scenario import Scenario, load_scenario, table_key
+from ..scenario import Scenario, load_scenario, per_distinct, table_key
 
 __all__ = ["READINGS", "DERIVATIVES", "LEARNING_LAWS", "COMPARED", "compare_runs", "noise_study", "verdict_over_levels",
            "write_noise_study"]
@@ -106,15 +106,9 @@ class _Runs:
 
         # runs of one learning law and width law side by side: a batch of alike choices steps a specialized
         # controller (the choices read once per distinct controller table: a cell's seeds share one)
-        choices = {}
-
-        def flags(job):
-            table = table_key(job[1].controller)
-            if table not in choices:
-                choices[table] = flags_of(job[1].controller_config(self.kind))
-            return choices[table]
-
-        jobs = sorted(jobs, key=flags)
+        choices = per_distinct(jobs, lambda job: table_key(job[1].controller),
+                               lambda job: flags_of(job[1].controller_config(self.kind)))
+        jobs = [job for _, job in sorted(zip(choices, jobs), key=lambda pair: pair[0])]
         chunks = [jobs[k:k + STUDY_CHUNK] for k in range(0, len(jobs), STUDY_CHUNK)]
         if self.pool is None:
             self.chunks.extend(chunks)
