@@ -111,7 +111,8 @@ def test_instances_reused_across_batches_give_the_single_runs(fmu_path):
     from cosim.batch import unpacked_plant
 
     nominal = load_scenario("nominal")
-    first = [load_scenario("damping-steps"), dataclasses.replace(nominal, plant={"m_p": 1.5}, initial={"theta_dot": 2.0}),
+    first = [load_scenario("damping-steps"),
+             dataclasses.replace(nominal, plant={"m_p": 1.5}, initial={"theta_dot": 2.0}),
              dataclasses.replace(nominal, controller={"k_d": 0.5})]  # diverges
     then = [nominal, dataclasses.replace(nominal, reference=((0.0, 3.0), (4.0, 1.0))), load_scenario("damping-steps")]
     with unpacked_plant(fmu_path) as unpacked:

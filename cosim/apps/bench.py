@@ -448,7 +448,8 @@ def _report(stream, step_times, process_times, results, steps, batch_size, repea
     line(f"batch per run-step: {vs(batch_name, COMPILED_ROW)} the compiled lower bound with every column kept (g), "
          f"{vs(METRICS_BATCH_ROW, COMPILED_ROW)} keeping a sweep's columns (g2); against (e2), the same loop with "
          f"run-time settings: {vs(batch_name, RUNTIME_COMPILED_ROW)} (g), "
-         f"{vs(METRICS_BATCH_ROW, RUNTIME_COMPILED_ROW)} (g2); throughput {vs_single[0]:.1f} x a single CS run's [{vs_single[1]:.1f}-{vs_single[2]:.1f}]")
+         f"{vs(METRICS_BATCH_ROW, RUNTIME_COMPILED_ROW)} (g2); throughput {vs_single[0]:.1f} x a single CS run's "
+         f"[{vs_single[1]:.1f}-{vs_single[2]:.1f}]")
     line()
     line("| whole process | seconds | ratio, paired per round |")
     line("| --- | --- | --- |")
