@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .cache import ZIG_FLAGS, cache_directory, compile_cross, compile_shared
+from .cache import ZIG_FLAGS, build_folder, cache_directory, compile_cross, compile_shared, install
 from .cache import compiler as _compiler
 from .cache import compiler_identity as _compiler_identity
 from .cache import intact as _intact
@@ -233,17 +233,16 @@ def compile_with_zig(sources: Path, platform: str, library: Path) -> None:
 
 def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str, ...], standard: Standard,
            model: Model) -> None:
-    import tempfile
     import zipfile
 
     from .codegen import dependency_sparsity
     from .model_description import build_description_xml, model_description_xml, model_description_xml_3
 
     guid = _guid(key)
-    with tempfile.TemporaryDirectory(prefix="spherebot-fmu-") as tmp:
-        root = Path(tmp)
+    with build_folder(model.name) as folder:
+        root = folder / "fmu"
         src = root / "sources"
-        src.mkdir()
+        src.mkdir(parents=True)
         source_files = _write_sources(src, guid, standard, model)
         for platform in platforms:
             binary_dir = root / "binaries" / standard.folders[platform]
@@ -260,12 +259,14 @@ def _build(target: Path, flags: tuple[str, ...], key: str, platforms: tuple[str,
             description = model_description_xml_3(guid, dependency_sparsity(model), tool, model)
             (src / "buildDescription.xml").write_bytes(build_description_xml(source_files, model))
         (root / "modelDescription.xml").write_bytes(description)
-        with atomic_path(target) as staged, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive_path = folder / target.name
+        with zipfile.ZipFile(archive_path, "w", zipfile.ZIP_DEFLATED) as archive:
             for path in sorted(p for p in root.rglob("*") if p.is_file()):
                 info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
                 info.external_attr = 0o644 << 16
                 info.compress_type = zipfile.ZIP_DEFLATED
                 archive.writestr(info, path.read_bytes())
+        install(archive_path, target)
 
 
 def parse_platforms(text: str) -> tuple[str, ...]:

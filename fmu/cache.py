@@ -5,8 +5,10 @@
 The key is a SHA-256 over the entry's name, its key parts (the sources it is generated from,
 versions), the compiler flags and the compiler's identity (resolved path and `--version`), so
 another `CC`, other flags or another source is another entry. An entry is installed atomically
-(built in a private folder, copied beside its final name, renamed over it) with a seal, its
-SHA-256, written beside it; an entry whose bytes no longer match its seal (truncated, damaged,
+(built in a private folder inside the cache, `building/`, and renamed over its final name)
+with a seal, its SHA-256, written beside it; a build folder left by a killed process (a Dask worker
+SIGKILLed mid-compile) is removed by the next build, so that nothing is left in the machine's
+temporary folder; an entry whose bytes no longer match its seal (truncated, damaged,
 replaced) is built again, never loaded: loading a damaged library can kill the process with
 SIGBUS. The FMUs (fmu/build.py), the compiled controller and the batch's closed loop are its
 clients.
@@ -14,19 +16,23 @@ clients.
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
+import time
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Iterator
 
 from .errors import BuildError
 from .files import atomic_path, atomic_write, file_digest
 
-__all__ = ["ZIG_FLAGS", "cache_directory", "compile_cross", "compile_shared", "compiler", "compiler_found", "compiler_identity",
+__all__ = ["ZIG_FLAGS", "build_folder", "cache_directory", "compile_cross", "compile_shared", "compiler", "compiler_found", "compiler_identity",
            "install", "intact", "seal", "shared_library", "usable_cache_directory", "zig_command"]
 
 
@@ -115,11 +121,76 @@ def _seal_path(entry: Path) -> Path:
     return entry.with_name(entry.name + ".sha256")
 
 
+ABANDONED_AFTER_S = 60.0  # a build folder whose lock nobody holds is abandoned once it is this old
+
+
+def _lock_is_free(lock: Path) -> bool:
+    """Whether no process holds `lock` (flock is released by the kernel when its holder dies)."""
+    try:
+        fd = os.open(lock, os.O_RDWR)
+    except OSError:
+        return True  # no lock file: killed between making the folder and its lock
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)  # closing releases the lock if this probe took it
+
+
+def _remove_abandoned(building: Path) -> None:
+    """Remove the build folders of processes that died mid-build; a live build holds its folder's lock."""
+    try:
+        folders = list(building.iterdir())
+    except OSError:
+        return
+    for folder in folders:
+        try:
+            old = time.time() - folder.stat().st_mtime > ABANDONED_AFTER_S  # young: its lock may not be taken yet
+        except OSError:
+            continue
+        if old and _lock_is_free(folder / ".lock"):
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def build_folder(name: str) -> Iterator[Path]:
+    """A private folder for one build, inside the cache (`building/<name>-*`), removed afterwards.
+
+    It lies in the cache, not in the machine's temporary folder, so that a finished build is renamed into place
+    (`install`) and a build killed with SIGKILL leaves its folder where the next build finds and removes it:
+    the folder's `.lock` is held (flock) for as long as its build runs.
+    """
+    building = usable_cache_directory() / "building"
+    try:
+        building.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise BuildError(f"the build cache {building.parent} cannot hold a build ({exc.strerror}); set "
+                         "SPHEREBOT_CACHE_DIR to a writable folder") from None
+    _remove_abandoned(building)
+    folder = Path(tempfile.mkdtemp(prefix=f"{name}-", dir=building))
+    lock = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+        os.close(lock)
+
+
 def install(built: Path, target: Path) -> None:
-    """Copy `built` over `target` atomically: a reader (another process on the same cache) sees the old entry or
-    the new one, never half of one."""
-    with atomic_path(target) as staged:
-        shutil.copyfile(built, staged)
+    """Move `built` (in a `build_folder`) over `target` atomically: a reader (another process on the same cache)
+    sees the old entry or the new one, never half of one."""
+    with open(built, "rb") as f:
+        os.fsync(f.fileno())  # the bytes are on disk before the name points at them
+    try:
+        os.replace(built, target)
+    except OSError as exc:
+        if exc.errno != errno.EXDEV:  # `building/` mounted apart from the cache: copy beside the target instead
+            raise
+        with atomic_path(target) as staged:
+            shutil.copyfile(built, staged)
 
 
 def seal(entry: Path) -> None:
@@ -173,8 +244,8 @@ def compile_cross(source: Path, output: Path, zig_target: str, flags: tuple[str,
                   include: Path | None = None) -> None:
     """Compile one C file into a shared library for another platform (`zig_target`, e.g. x86_64-windows-gnu)
     with zig's clang: the FMUs' foreign binaries."""
-    with tempfile.TemporaryDirectory(prefix="spherebot-zig-") as tmp:
-        built = Path(tmp) / output.name  # zig writes .lib/.pdb beside a DLL: keep those out of the FMU
+    with build_folder("zig") as tmp:
+        built = tmp / output.name  # zig writes .lib/.pdb beside a DLL: keep those out of the FMU
         cmd = [*zig_command(), "-target", zig_target, *flags, *(["-I", str(include)] if include else []), "-o",
                str(built), str(source)]
         done = subprocess.run(cmd, capture_output=True, text=True)
@@ -203,9 +274,9 @@ def shared_library(name: str, key_parts: Iterable[bytes | str], write_sources: C
     library = folder / f"{name}-{entry_key(name, key_parts, flags)[:20]}.so"
     if intact(library):
         return library
-    with tempfile.TemporaryDirectory(prefix=f"spherebot-{name}-") as tmp:
-        source = write_sources(Path(tmp))
-        built = Path(tmp) / library.name
+    with build_folder(name) as tmp:
+        source = write_sources(tmp)
+        built = tmp / library.name
         compile_shared(source, built, flags, what=name, libraries=libraries)
         try:
             install(built, library)
