@@ -215,6 +215,7 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
         return progress(stage) if progress else None
 
     from .processes import spawn_pool, stop_pool
+    from .style import figures_prepared, prepare_figures
 
     own_pool = pool is None and workers > 1
     if own_pool:
@@ -227,6 +228,10 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
         # the laws without a dead zone queue behind PID at once: the workers never wait for the dead zones
         fnn_runs.add([((*cell, law, s), _cell_scenario(base, *cell, law, 0.0, s)) for cell in conventional
                       for law in LEARNING_LAWS if law != "dead-zone" for s in seed_list])
+        if own_pool:
+            # what the end needs, scipy's t quantile and matplotlib (about a second of imports), loads on a thread
+            # while the workers run; not before: this thread's own imports (the pool, the scenarios) are done
+            prepare_figures(before=lambda: mean_interval([0.0] * seeds))
         pid = pid_runs.collect(stop_requested)
         fnn_runs.progress = report("PID + FNN")  # its rate counted from here, where its runs begin
         # The dead zone: DEAD_ZONE_FACTOR times the learning error's noise floor in the cell, i.e. the spread of
@@ -242,6 +247,7 @@ def noise_study(fmu_path, seeds: int = 32, scenario: Scenario | None = None, pro
         raise
     if own_pool:
         pool.shutdown()
+    figures_prepared()  # before the end's imports: never two threads importing at once
     rows, cells = [], []
     for cell in conventional:
         n, r, d = cell

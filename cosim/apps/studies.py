@@ -129,13 +129,8 @@ def _study_noise(args) -> int:
     fmu_path = resolve_fmu(args.fmu)
     check_output_folder(out)
     from cosim.apps.progress import progress_callback
-    from cosim.apps.style import prepare_figures
-    from cosim.metrics import mean_interval
 
     progress = (lambda stage: progress_callback(f"noise study, {stage}", "run"))
-    # what the end needs, scipy's t quantile and matplotlib (about a second of imports), loads on a thread while
-    # the workers run, not after them
-    prepare_figures(before=lambda: mean_interval([0.0] * seeds))
     study = noise_study(fmu_path, seeds, scenario, progress=progress, workers=args.workers, snr_levels=levels)
     written = write_noise_study(study, out)
     held = [c for c in study["cells"] if c["comparison"]["holds"]]

@@ -5,7 +5,8 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-__all__ = ["CONTROLLER_COLOURS", "REFERENCE_STYLE", "controller_label", "prepare_figures", "pyplot", "save_figure"]
+__all__ = ["CONTROLLER_COLOURS", "REFERENCE_STYLE", "controller_label", "figures_prepared", "prepare_figures", "pyplot",
+           "save_figure"]
 
 # One colour per controller kind in every figure; the reference is a thin dashed black line.
 CONTROLLER_COLOURS = {"pd": "tab:blue", "pd-fnn": "tab:orange", "pid": "tab:blue", "pid-fnn": "tab:orange"}
@@ -22,8 +23,11 @@ def prepare_figures(before=None) -> None:
     """For a command that draws its figures after a long wait for its workers (a noise study, a sweep): import
     matplotlib and draw a throwaway figure (fonts, the PNG writer) on a thread now, so that this second of
     start-up overlaps the wait instead of adding to the end; `pyplot` waits for it. `before`: more of the end's
-    start-up (other imports) for the same thread, first (imports on two threads at once could wait on each
-    other)."""
+    start-up (other imports) for the same thread, first.
+
+    Call it once the command's own imports are done, and `figures_prepared` before the end imports anything:
+    a module imported on two threads at once can be seen half-initialized by one of them (a sweep stopped with
+    Ctrl-C at once failed with "module 'matplotlib' has no attribute 'get_data_path'")."""
     global _warming
     if _warming is None:
         _warming = threading.Thread(target=_warm_up, args=(before,), name="figure warm-up")  # joined at exit
@@ -48,10 +52,15 @@ def _warm_up(before) -> None:
         pass
 
 
-def pyplot():
-    """matplotlib.pyplot on the Agg back-end with the project's style (imported only where figures are drawn)."""
+def figures_prepared() -> None:
+    """Wait until `prepare_figures`'s thread is done (at once if it was never started)."""
     if _warming is not None:
         _warming.join()
+
+
+def pyplot():
+    """matplotlib.pyplot on the Agg back-end with the project's style (imported only where figures are drawn)."""
+    figures_prepared()
     return _pyplot()
 
 

@@ -513,6 +513,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
 
     from ..results import atomic_write
     from .progress import Progress
+    from .style import figures_prepared
 
     stream = stream or sys.stderr
     out = Path(out_dir)
@@ -536,9 +537,6 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
             quiet.enter_context(clusters.quiet_dask_logs())
             client, local = clusters.connect(scheduler, workers, security, stream)
             clusters.check_workers(client)
-            # the end's tables and figure (pandas, pyarrow, matplotlib: over a second of imports) load on a
-            # thread while the workers run, not after them
-            prepare_figures(before=_import_table_writers)
             # only now, with a cluster that can run the cases: an unreachable one leaves nothing behind
             print(summary, file=stream)
             (out / "cases").mkdir(parents=True, exist_ok=True)
@@ -555,6 +553,9 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
                 task = run_case if len(part) == 1 and lockstep_key(study, part[0]) is None else run_chunk
                 arguments = (light, part[0] if task is run_case else part, shared, label, save_runs)
                 futures.append(client.submit(task, *arguments, key=key, pure=False))
+            # the end's tables and figure (pandas, pyarrow, matplotlib: over a second of imports) load on a
+            # thread while the workers run, not after them; this thread imports nothing more until the end
+            prepare_figures(before=_import_table_writers)
             with Progress(len(todo), "sweep", stream=stream) as progress:
                 try:
                     for future, outcomes in clusters.results(futures):
@@ -573,6 +574,7 @@ def run_study(study: Study, fmu_path, out_dir, scheduler: str | None = None, wor
                 interrupted = True
             finally:
                 quiet.close()
+    figures_prepared()  # before the end's imports: never two threads importing at once
     import pandas as pd
 
     (out / "cases").mkdir(parents=True, exist_ok=True)
