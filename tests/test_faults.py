@@ -235,6 +235,33 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
     assert not [p for p in out.rglob("*") if ".partial" in p.name] if out.exists() else True
 
 
+def test_a_stop_request_is_answered_between_figures_and_while_waiting_for_a_worker(tmp_path):
+    """reproduce's figures (up to a second each on a loaded machine, 13 of them) and its waits for the pool's
+    work poll the stop flag: a signalled reproduce took over 20 s to stop under load, drawing every figure
+    first."""
+    import threading
+    from concurrent.futures import Future
+
+    from cosim.apps.paper_figures import draw_our_figures, draw_paper_figures
+    from cosim.apps.processes import result_unless_stopped
+
+    with pytest.raises(KeyboardInterrupt):
+        draw_paper_figures(tmp_path, {}, {}, stop_requested=lambda: True)
+    with pytest.raises(KeyboardInterrupt):
+        draw_our_figures(tmp_path, {}, stop_requested=lambda: True)
+    assert not list(tmp_path.iterdir())  # nothing drawn, nothing half-written
+    never_done = Future()
+    stop = threading.Event()
+    threading.Timer(0.3, stop.set).start()
+    started = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        result_unless_stopped(never_done, stop.is_set, poll_s=0.05)
+    assert time.monotonic() - started < 5
+    finished = Future()
+    finished.set_result(42)
+    assert result_unless_stopped(finished, lambda: False) == 42
+
+
 @pytest.mark.slow
 def test_reproduce_stops_during_its_noise_study(fmu_path, tmp_path):
     """Every phase of `reproduce --noise-study` answers a signal: SIGTERM sent while the noise study runs (it used

@@ -124,13 +124,17 @@ def _comparison(number, runs, metrics, kinds) -> str:
             "as in the paper (derivative kicks at the steps clipped).")
 
 
-def draw_paper_figures(out: Path, results: dict, metrics: dict, numbers=None) -> list[dict]:
+def draw_paper_figures(out: Path, results: dict, metrics: dict, numbers=None,
+                       stop_requested=lambda: False) -> list[dict]:
     """Figs. 5-13 (or those in `numbers`) as PNG into out; returns, in the paper's order, each file, caption and
-    one-line comparison."""
+    one-line comparison. KeyboardInterrupt before the next figure once `stop_requested()` (a figure takes up to
+    a second: a signalled command does not draw the rest)."""
     written = []
     for number, stem, caption, scenario, kinds, what in PAPER_FIGURES:
         if numbers is not None and number not in numbers:
             continue
+        if stop_requested():
+            raise KeyboardInterrupt
         runs = {kind: results[(scenario, kind)] for kind in kinds}
         fig = _draw(number, caption, runs, kinds, what)
         name = f"{stem}.png"
@@ -145,12 +149,15 @@ def draw_in_worker(out: Path, results: dict, metrics: dict, numbers) -> tuple[li
     return draw_paper_figures(out, results, metrics, numbers), draw_our_figures(out, results)
 
 
-def draw_our_figures(out: Path, results: dict) -> list[str]:
-    """Ours beside the paper's: each scenario's response with the error beneath, on the true omega."""
+def draw_our_figures(out: Path, results: dict, stop_requested=lambda: False) -> list[str]:
+    """Ours beside the paper's: each scenario's response with the error beneath, on the true omega
+    (KeyboardInterrupt before the next once `stop_requested()`)."""
     plt = pyplot()
     written = []
     for scenario, kinds in (("nominal", ("pd", "pd-fnn")), ("nominal", ("pid", "pid-fnn")),
                             ("noisy", ("pid", "pid-fnn")), ("damping-steps", ("pid", "pid-fnn"))):
+        if stop_requested():
+            raise KeyboardInterrupt
         runs = {kind: results[(scenario, kind)] for kind in kinds}
         fig, axes = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
         _response(axes[0], runs, kinds)

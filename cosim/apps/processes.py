@@ -71,3 +71,14 @@ def stop_pool(pool) -> None:
         process.join(timeout=5)
         if process.is_alive():  # stuck in a C call that does not return to Python
             process.kill()
+
+
+def result_unless_stopped(future, stop_requested, poll_s: float = 0.5):
+    """The future's result; KeyboardInterrupt as soon as `stop_requested()` while waiting for it (a signal only
+    sets a flag, and a plain `result()` would wait for the work to finish)."""
+    from concurrent.futures import wait
+
+    while not wait([future], timeout=poll_s).done:
+        if stop_requested():
+            raise KeyboardInterrupt
+    return future.result()

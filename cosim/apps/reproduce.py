@@ -25,7 +25,7 @@ from .noise_study import noise_study as run_noise_study
 from .noise_study import study_workers, write_noise_study
 from .options import StopFlag, resolve_fmu
 from .paper_figures import draw_in_worker, draw_our_figures, draw_paper_figures
-from .processes import spawn_pool, stop_pool
+from .processes import result_unless_stopped, spawn_pool, stop_pool
 from .progress import Progress, progress_callback
 
 __all__ = ["PAPER_RUNS", "reproduce", "evaluate_claims"]
@@ -216,18 +216,19 @@ def reproduce(out_dir, fmu_path, mode: str = "me", stream=sys.stderr, profile: s
         print("figures: the paper's Figs. 5-13 and ours", file=stream, flush=True)
         if pool is not None and study is None:  # Figs. 10-13 and ours in the second process, Figs. 5-9 here
             ours = pool.submit(draw_in_worker, out, results, metrics, (10, 11, 12, 13))
-            paper_figures = draw_paper_figures(out, results, metrics, (5, 6, 7, 8, 9))
+            paper_figures = draw_paper_figures(out, results, metrics, (5, 6, 7, 8, 9), stop_requested)
         else:
-            paper_figures = draw_paper_figures(out, results, metrics)
+            paper_figures = draw_paper_figures(out, results, metrics, stop_requested=stop_requested)
         try:
             if ours is not None:
-                more, figures = ours.result()
+                more, figures = result_unless_stopped(ours, stop_requested)
                 paper_figures = sorted(paper_figures + more, key=lambda f: f["number"])
             else:
-                figures = draw_our_figures(out, results)
+                figures = draw_our_figures(out, results, stop_requested)
             print(f"noise claim: the noisy scenario over {noise_seeds} seeds, PID and PID + FNN", file=stream,
                   flush=True)
-            noise = seeds.result() if seeds is not None else noise_over_seeds(fmu_path, profile, noise_seeds)
+            noise = (result_unless_stopped(seeds, stop_requested) if seeds is not None
+                     else noise_over_seeds(fmu_path, profile, noise_seeds))
         except Exception:
             if stop_requested():  # a SIGTERM to the process group reached the worker too
                 raise KeyboardInterrupt from None
