@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import hashlib
 import os
 import shutil
@@ -32,8 +31,14 @@ from typing import Callable, Iterable, Iterator
 from .errors import BuildError
 from .files import atomic_path, atomic_write, file_digest
 
-__all__ = ["ZIG_FLAGS", "build_folder", "cache_directory", "compile_cross", "compile_shared", "compiler", "compiler_found", "compiler_identity",
-           "install", "intact", "seal", "shared_library", "usable_cache_directory", "zig_command"]
+try:
+    import fcntl
+except ImportError:  # not POSIX: no flock, so a killed build's folder is left where it is
+    fcntl = None
+
+__all__ = ["ZIG_FLAGS", "build_folder", "cache_directory", "compile_cross", "compile_shared", "compiler",
+           "compiler_found", "compiler_identity", "install", "intact", "seal", "shared_library",
+           "usable_cache_directory", "zig_command"]
 
 
 def cache_directory() -> Path:
@@ -141,6 +146,8 @@ def _lock_is_free(lock: Path) -> bool:
 
 def _remove_abandoned(building: Path) -> None:
     """Remove the build folders of processes that died mid-build; a live build holds its folder's lock."""
+    if fcntl is None:
+        return
     try:
         folders = list(building.iterdir())
     except OSError:
@@ -172,7 +179,8 @@ def build_folder(name: str) -> Iterator[Path]:
     folder = Path(tempfile.mkdtemp(prefix=f"{name}-", dir=building))
     lock = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o600)
     try:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)
         yield folder
     finally:
         shutil.rmtree(folder, ignore_errors=True)

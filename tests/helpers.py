@@ -67,6 +67,13 @@ def short_scenario(stop_time: float = 0.5, snr_db: float | None = None) -> str:
     return text + (f"[noise]\nsnr_db = {snr_db}\n" if snr_db is not None else "")
 
 
+def zeta_study(draws: int) -> str:
+    """A study file's text: PID + FNN on short.toml (a scenario file beside it), plant.zeta 0.2 and 0.5, `draws`
+    random noise seeds in [0, 99] each."""
+    return ('[study]\nscenario = "short.toml"\ncontroller = "pid-fnn"\n[grid]\n"plant.zeta" = [0.2, 0.5]\n'
+            f'[random]\ndraws = {draws}\nseed = 3\n"noise.seed" = {{ integers = [0, 99] }}\n')
+
+
 def sanitizer_runtime() -> str:
     """The compiler's AddressSanitizer runtime (libasan.so), for LD_PRELOAD."""
     cc = os.environ.get("CC", "cc")

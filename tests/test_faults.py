@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
-from tests.helpers import done_rows
+from tests.helpers import done_rows, zeta_study
 
 ROOT = Path(__file__).resolve().parent.parent
 LONG = """
@@ -193,19 +193,6 @@ def test_sidecars_are_strict_json_even_with_non_finite_values(fmu_path, tmp_path
     assert meta["theorem1"]["max_abs_tau_rate"] == "inf"
 
 
-SMALL_STUDY = """
-[study]
-scenario = "short.toml"
-controller = "pid-fnn"
-[grid]
-"plant.zeta" = [0.2, 0.5]
-[random]
-draws = 20
-seed = 3
-"noise.seed" = { integers = [0, 99] }
-"""
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["sweep", "study noise", "reproduce"])
 def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, command):
@@ -215,7 +202,7 @@ def test_ctrl_c_on_a_terminal_stops_the_workers_quietly(fmu_path, tmp_path, comm
 
     (tmp_path / "short.toml").write_text("[simulation]\nstop_time = 4.0\nstep = 0.001\n[reference]\n"
                                          "steps = [[0.0, 1.0]]\n")
-    (tmp_path / "study.toml").write_text(SMALL_STUDY)
+    (tmp_path / "study.toml").write_text(zeta_study(20))
     out = tmp_path / "out"
     args = {"sweep": ["sweep", str(tmp_path / "study.toml"), "--out", str(out), "--workers", "2", "--chunk", "2"],
             "study noise": ["study", "noise", "--seeds", "32", "--workers", "2", "--out", str(out)],

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import short_scenario
+from tests.helpers import short_scenario, zeta_study
 
 ROOT = Path(__file__).resolve().parent.parent
 RECORDING = """
@@ -27,21 +27,10 @@ finally:
         json.dump(events, f)
 sys.exit(status)
 """
-STUDY = """
-[study]
-scenario = "short.toml"
-controller = "pid-fnn"
-[grid]
-"plant.zeta" = [0.2, 0.5]
-[random]
-draws = 2
-seed = 3
-"noise.seed" = { integers = [0, 99] }
-"""
 
 
 def _imports_beside_the_warm_up(events) -> list:
-    """The imports other threads made between the warm-up thread's first import and its last."""
+    """The imports the main thread made between the warm-up thread's first import and its last."""
     warm = [k for k, (thread, _) in enumerate(events) if thread == "figure warm-up"]
     assert warm, "the command started no figure warm-up"
     return [(thread, name) for thread, name in events[warm[0]:warm[-1] + 1] if thread == "MainThread"]
@@ -51,7 +40,7 @@ def _imports_beside_the_warm_up(events) -> list:
 @pytest.mark.parametrize("command", ["sweep", "study noise"])
 def test_the_main_thread_imports_nothing_while_the_figures_warm_up(fmu_path, tmp_path, command):
     (tmp_path / "short.toml").write_text(short_scenario(2.0, snr_db=20.0))
-    (tmp_path / "study.toml").write_text(STUDY)
+    (tmp_path / "study.toml").write_text(zeta_study(2))
     args = {"sweep": ["sweep", str(tmp_path / "study.toml"), "--workers", "2", "--chunk", "1"],
             "study noise": ["study", "noise", "--seeds", "2", "--scenario", str(tmp_path / "short.toml"),
                             "--workers", "2"]}[command]
